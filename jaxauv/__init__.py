@@ -1,0 +1,33 @@
+"""jaxauv: differentiable JAX simulator of an underactuated AUV following a 3D path under
+fuzzy self-tuning PID control (Xiang, Yu, Zhang 2017).
+
+The public API is what this module re-exports.
+"""
+
+from jaxauv import fuzzy as fuzzy
+from jaxauv import metrics as metrics
+from jaxauv.closed_loop import RunSummary as RunSummary
+from jaxauv.closed_loop import Status as Status
+from jaxauv.closed_loop import Trajectory as Trajectory
+from jaxauv.closed_loop import rollout as rollout
+from jaxauv.closed_loop import simulate as simulate
+from jaxauv.closed_loop import simulate_batch as simulate_batch
+from jaxauv.closed_loop import summarize as summarize
+from jaxauv.closed_loop import summarize_batch as summarize_batch
+from jaxauv.controllers import BacksteppingController as BacksteppingController
+from jaxauv.controllers import FuzzyPIDController as FuzzyPIDController
+from jaxauv.controllers import PIDController as PIDController
+from jaxauv.controllers import PIDGains as PIDGains
+from jaxauv.disturbance import NoDisturbance as NoDisturbance
+from jaxauv.disturbance import PaperDisturbance as PaperDisturbance
+from jaxauv.guidance import GuidanceParams as GuidanceParams
+from jaxauv.params import PlantParams as PlantParams
+from jaxauv.paths import CustomPath as CustomPath
+from jaxauv.paths import EllipsePath as EllipsePath
+from jaxauv.paths import HelixPath as HelixPath
+from jaxauv.paths import LinePath as LinePath
+from jaxauv.paths import TanhPath as TanhPath
+from jaxauv.scenario import Scenario as Scenario
+from jaxauv.scenario import build_scenario as build_scenario
+from jaxauv.scenario import paper_scenario as paper_scenario
+from jaxauv.scenario import stack as stack_scenarios

@@ -1,0 +1,237 @@
+"""The closed loop: guidance → controller → zero-order hold → RK4, one ``lax.scan``.
+
+SPEC §6: at sample k (t = kT) read the state, compute guidance, errors and the controller's
+τ; hold τ over [t, t + T) and advance (X, s) with ``substeps`` classic RK4 steps, evaluating
+the disturbance at each stage's time and ṡ from guidance at each stage's state. Sample k
+records the state at t and the τ applied from t; a run records n = D/T samples.
+
+Library code is written for one realisation; ``simulate_batch`` adds the batch with ``vmap``.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from jaxauv._pytree import pytree_dataclass
+from jaxauv.controllers import Measurement
+from jaxauv.guidance import desired_surge, guidance
+from jaxauv.metrics import safe_norm
+from jaxauv.plant import dynamics, flow_angles
+from jaxauv.scenario import Scenario
+
+# A run whose pitch leaves |θ| < THETA_LIMIT is flagged diverged: ψ̇ = r/cosθ is singular at
+# π/2, and cos θ = 0.07 there; the paper examples stay below 1.4 rad when they converge.
+THETA_LIMIT = 1.5
+
+
+@pytree_dataclass
+class Status:
+    """Per-run health: ``diverged`` (bool) and ``first_bad`` (int, the first sample whose state
+    would have been non-finite or past the pitch limit; −1 when the run is ok)."""
+
+    diverged: jax.Array
+    first_bad: jax.Array
+
+    @property
+    def ok(self) -> jax.Array:
+        return ~self.diverged
+
+
+@pytree_dataclass
+class Trajectory:
+    """A recorded run, n samples (SPEC §6).
+
+    ``t`` (n,) [s]; ``state`` (n, 10) = (x, y, z, θ, ψ, u, v, w, q, r); ``s`` (n,);
+    ``error`` (n, 3) = (xe, ye, ze) [m]; ``tau`` (n, 3) = (τu [N], τq, τr [N m]);
+    ``gains`` (n, 3, 3) = [channel u/θ/ψ, (kp, ki, kd)] applied (zeros for backstepping);
+    ``status``. After a divergence the state is frozen at the last valid sample.
+    """
+
+    t: jax.Array
+    state: jax.Array
+    s: jax.Array
+    error: jax.Array
+    tau: jax.Array
+    gains: jax.Array
+    status: Status
+
+
+@pytree_dataclass
+class RunSummary:
+    """Per-run statistics accumulated inside the loop, without storing the trajectory.
+
+    ``mse`` mean of ‖ε‖² [m²], ``mae`` mean of ‖ε‖ [m], ``max_error`` max ‖ε‖ [m],
+    ``control_effort`` mean of ‖τ‖² over samples; NaN where the run diverged.
+    """
+
+    mse: jax.Array
+    mae: jax.Array
+    max_error: jax.Array
+    control_effort: jax.Array
+    status: Status
+
+
+class LoopCarry(NamedTuple):
+    X: jax.Array
+    s: jax.Array
+    memory: object
+    diverged: jax.Array
+    first_bad: jax.Array
+    sums: jax.Array  # (Σ‖ε‖², Σ‖ε‖, max ‖ε‖, Σ‖τ‖²)
+
+
+class SampleRecord(NamedTuple):
+    t: jax.Array
+    state: jax.Array
+    s: jax.Array
+    error: jax.Array
+    tau: jax.Array
+    gains: jax.Array
+
+
+def _state_rate(scenario: Scenario, tau, t, X, s):
+    """(Ẋ, ṡ) with τ held: plant dynamics under the disturbance at t, and the LOS ṡ."""
+    tau_w = scenario.disturbance.force(t, scenario.plant)
+    s_dot = guidance(scenario.path, scenario.guidance, X[:3], s).s_dot
+    return dynamics(scenario.plant, X, tau, tau_w), s_dot
+
+
+def rk4_hold(scenario: Scenario, tau, t, X, s, h, first_rate=None):
+    """One classic RK4 step of size ``h`` of (X, s) with τ held (zero-order hold).
+
+    ``first_rate`` optionally supplies the stage-1 rate already computed at (t, X, s).
+    """
+    f = functools.partial(_state_rate, scenario, tau)
+    k1 = first_rate if first_rate is not None else f(t, X, s)
+    k2 = f(t + 0.5 * h, X + 0.5 * h * k1[0], s + 0.5 * h * k1[1])
+    k3 = f(t + 0.5 * h, X + 0.5 * h * k2[0], s + 0.5 * h * k2[1])
+    k4 = f(t + h, X + h * k3[0], s + h * k3[1])
+    X_next = X + (h / 6.0) * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
+    s_next = s + (h / 6.0) * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
+    return X_next, s_next
+
+
+def _sample_step(scenario: Scenario, carry: LoopCarry, k: jax.Array):
+    """One control sample: measure, control, integrate over [kT, (k+1)T)."""
+    T = scenario.control_period
+    t = k * T
+    X, s = carry.X, carry.s
+
+    g = guidance(scenario.path, scenario.guidance, X[:3], s)
+    chi, upsilon, _ = flow_angles(X)
+    u_d = desired_surge(scenario.guidance.speed, X)
+    measurement = Measurement(X, u_d, g.upsilon_d, g.chi_d, upsilon, chi)
+    memory, tau, gains = scenario.controller.step(carry.memory, measurement, T)
+
+    h = T / scenario.substeps
+    tau_w = scenario.disturbance.force(t, scenario.plant)
+    first_rate = (dynamics(scenario.plant, X, tau, tau_w), g.s_dot)
+    X_next, s_next = rk4_hold(scenario, tau, t, X, s, h, first_rate)
+    for j in range(1, scenario.substeps):
+        X_next, s_next = rk4_hold(scenario, tau, t + j * h, X_next, s_next, h)
+
+    valid = (
+        jnp.all(jnp.isfinite(X_next))
+        & jnp.isfinite(s_next)
+        & jnp.all(jnp.isfinite(tau))
+        & (jnp.abs(X_next[3]) < THETA_LIMIT)
+    )
+    newly_bad = ~valid & ~carry.diverged
+    diverged = carry.diverged | ~valid
+    # A diverged run keeps its last valid state, so its later samples stay finite.
+    keep = lambda new, old: jax.tree_util.tree_map(  # noqa: E731
+        lambda a, b: jnp.where(diverged, b, a), new, old
+    )
+    err_norm_sq = jnp.sum(g.error * g.error)
+    err_norm = safe_norm(g.error)
+    sums = jnp.stack(
+        [
+            carry.sums[0] + err_norm_sq,
+            carry.sums[1] + err_norm,
+            jnp.maximum(carry.sums[2], err_norm),
+            carry.sums[3] + jnp.sum(tau * tau),
+        ]
+    )
+    new_carry = LoopCarry(
+        X=keep(X_next, X),
+        s=keep(s_next, s),
+        memory=keep(memory, carry.memory),
+        diverged=diverged,
+        first_bad=jnp.where(newly_bad, k + 1, carry.first_bad),
+        sums=sums,
+    )
+    return new_carry, SampleRecord(t, X, s, g.error, tau, gains)
+
+
+def _initial_carry(scenario: Scenario) -> LoopCarry:
+    dtype = jnp.result_type(float)
+    return LoopCarry(
+        X=jnp.asarray(scenario.initial_state, dtype),
+        s=jnp.asarray(scenario.initial_s, dtype),
+        memory=scenario.controller.init(),
+        diverged=jnp.asarray(False),
+        first_bad=jnp.asarray(-1, jnp.int32),
+        sums=jnp.zeros(4, dtype),
+    )
+
+
+def rollout(scenario: Scenario, *, record: bool = True, checkpoint: bool = False):
+    """Run the closed loop: ``(final carry, per-sample records or None)``.
+
+    ``record=False`` keeps only the in-loop statistics (memory independent of the horizon);
+    ``checkpoint=True`` rematerialises each sample in the backward pass (``jax.checkpoint``),
+    trading compute for the memory of reverse-mode gradients over long horizons.
+    """
+
+    def body(carry, k):
+        carry, rec = _sample_step(scenario, carry, k)
+        return carry, (rec if record else None)
+
+    if checkpoint:
+        body = jax.checkpoint(body)
+    ks = jnp.arange(scenario.n_samples, dtype=jnp.int32)
+    return jax.lax.scan(body, _initial_carry(scenario), ks)
+
+
+def _status(carry: LoopCarry) -> Status:
+    return Status(diverged=carry.diverged, first_bad=carry.first_bad)
+
+
+def _simulate(scenario: Scenario, checkpoint: bool = False) -> Trajectory:
+    carry, rec = rollout(scenario, record=True, checkpoint=checkpoint)
+    return Trajectory(rec.t, rec.state, rec.s, rec.error, rec.tau, rec.gains, _status(carry))
+
+
+def _summarize(scenario: Scenario, checkpoint: bool = False) -> RunSummary:
+    carry, _ = rollout(scenario, record=False, checkpoint=checkpoint)
+    n = scenario.n_samples
+    nan_if_bad = lambda x: jnp.where(carry.diverged, jnp.nan, x)  # noqa: E731
+    s = carry.sums
+    return RunSummary(
+        mse=nan_if_bad(s[0] / n),
+        mae=nan_if_bad(s[1] / n),
+        max_error=nan_if_bad(s[2]),
+        control_effort=nan_if_bad(s[3] / n),
+        status=_status(carry),
+    )
+
+
+simulate = jax.jit(_simulate, static_argnames="checkpoint")
+simulate.__doc__ = """Run one scenario and record its ``Trajectory`` (jit-compiled once per structure).
+
+Args:
+    scenario: a ``Scenario`` (``jaxauv.load_scenario`` or ``jaxauv.build_scenario``).
+    checkpoint: rematerialise each sample in reverse-mode differentiation.
+"""
+
+simulate_batch = jax.jit(jax.vmap(_simulate, in_axes=(0, None)), static_argnames="checkpoint")
+simulate_batch.__doc__ = """Run a batch of scenarios (leaves with a leading axis B, see
+``jaxauv.scenario.stack``) with one compile; returns a ``Trajectory`` with leading axis B.
+A diverging member is flagged in its own ``status`` and leaves the others untouched."""
+
+summarize = jax.jit(_summarize, static_argnames="checkpoint")
+summarize_batch = jax.jit(jax.vmap(_summarize, in_axes=(0, None)), static_argnames="checkpoint")

@@ -1,0 +1,54 @@
+"""Environmental disturbances τw acting on the plant (paper eq. 21, SPEC §7).
+
+A disturbance is a PyTree with ``force(t, plant) -> (5,)`` giving
+(τwu, τwv, τww [N], τwq, τwr [N m]) at time ``t`` for a plant with parameters ``plant``.
+It is evaluated at every RK4 stage time.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from jaxauv._pytree import pytree_dataclass
+from jaxauv.params import PlantParams
+
+
+def _masses(plant: PlantParams) -> jax.Array:
+    return jnp.stack([plant.m11, plant.m22, plant.m33, plant.m55, plant.m66])
+
+
+@pytree_dataclass
+class NoDisturbance:
+    """τw = 0."""
+
+    def force(self, t: jax.Array, plant: PlantParams) -> jax.Array:
+        return jnp.zeros(5, dtype=jnp.result_type(t, float))
+
+
+@pytree_dataclass
+class PaperDisturbance:
+    """τw* = c*·m*·d(t), d(t) = (1 + a sin(ωt))·1[t_on ≤ t ≤ t_off], eq. (21).
+
+    ``coefficients`` (5,) = (c_u, c_v, c_w, c_q, c_r); ``window`` (2,) = (t_on, t_off) [s];
+    ``amplitude`` a; ``omega`` ω [rad/s]; m* are the plant's m11, m22, m33, m55, m66.
+    """
+
+    coefficients: jax.Array
+    window: jax.Array
+    amplitude: jax.Array = 0.1
+    omega: jax.Array = 0.2
+
+    def envelope(self, t: jax.Array) -> jax.Array:
+        """d(t), the common time profile."""
+        on = (t >= self.window[0]) & (t <= self.window[1])
+        return jnp.where(on, 1.0 + self.amplitude * jnp.sin(self.omega * t), 0.0)
+
+    def force(self, t: jax.Array, plant: PlantParams) -> jax.Array:
+        return self.coefficients * _masses(plant) * self.envelope(t)
+
+
+EXAMPLE1_COEFFICIENTS = (0.02, 0.05, 0.05, 0.02, 0.2)
+EXAMPLE1_WINDOW = (160.0, 350.0)
+EXAMPLE2_COEFFICIENTS = (-0.5, 0.02, 0.02, -0.15, -0.15)
+EXAMPLE2_WINDOW = (70.0, 140.0)

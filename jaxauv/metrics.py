@@ -1,0 +1,25 @@
+"""Path-following metrics (SPEC §8 [reconstructed])."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+
+def safe_norm(x: jax.Array, axis: int = -1) -> jax.Array:
+    """Euclidean norm whose gradient at 0 is 0 rather than NaN (double-where)."""
+    sq = jnp.sum(x * x, axis=axis)
+    positive = sq > 0
+    return jnp.where(positive, jnp.sqrt(jnp.where(positive, sq, 1.0)), 0.0)
+
+
+def mse(trajectory) -> jax.Array:
+    """Mean over samples of xe² + ye² + ze² [m²]; NaN for a diverged run. Batched: (B,)."""
+    value = jnp.mean(jnp.sum(trajectory.error**2, axis=-1), axis=-1)
+    return jnp.where(trajectory.status.diverged, jnp.nan, value)
+
+
+def mae(trajectory) -> jax.Array:
+    """Mean over samples of ‖ε‖ [m]; NaN for a diverged run. Batched: (B,)."""
+    value = jnp.mean(safe_norm(trajectory.error), axis=-1)
+    return jnp.where(trajectory.status.diverged, jnp.nan, value)
