@@ -93,19 +93,20 @@ class SampleRecord(NamedTuple):
     gains: jax.Array
 
 
-def _state_rate(scenario: Scenario, tau, t, X, s):
+def _state_rate(scenario: Scenario, tau, held, t, X, s):
     """(Ẋ, ṡ) with τ held: plant dynamics under the disturbance at t, and the LOS ṡ."""
-    tau_w = scenario.disturbance.force(t, scenario.plant)
+    tau_w = scenario.disturbance.force(t, scenario.plant, held)
     s_dot = guidance(scenario.path, scenario.guidance, X[:3], s).s_dot
     return dynamics(scenario.plant, X, tau, tau_w), s_dot
 
 
-def rk4_hold(scenario: Scenario, tau, t, X, s, h, first_rate=None):
+def rk4_hold(scenario: Scenario, tau, held, t, X, s, h, first_rate=None):
     """One classic RK4 step of size ``h`` of (X, s) with τ held (zero-order hold).
 
-    ``first_rate`` optionally supplies the stage-1 rate already computed at (t, X, s).
+    ``held`` is this sample's slice of the disturbance sequence; ``first_rate`` optionally
+    supplies the stage-1 rate already computed at (t, X, s).
     """
-    f = functools.partial(_state_rate, scenario, tau)
+    f = functools.partial(_state_rate, scenario, tau, held)
     k1 = first_rate if first_rate is not None else f(t, X, s)
     k2 = f(t + 0.5 * h, X + 0.5 * h * k1[0], s + 0.5 * h * k1[1])
     k3 = f(t + 0.5 * h, X + 0.5 * h * k2[0], s + 0.5 * h * k2[1])
@@ -115,8 +116,12 @@ def rk4_hold(scenario: Scenario, tau, t, X, s, h, first_rate=None):
     return X_next, s_next
 
 
-def _sample_step(scenario: Scenario, carry: LoopCarry, k: jax.Array):
-    """One control sample: measure, control, integrate over [kT, (k+1)T)."""
+def _sample_step(scenario: Scenario, carry: LoopCarry, inputs):
+    """One control sample: measure, control, integrate over [kT, (k+1)T).
+
+    ``inputs`` = (k, this sample's disturbance data).
+    """
+    k, held = inputs
     T = scenario.control_period
     t = k * T
     X, s = carry.X, carry.s
@@ -128,11 +133,11 @@ def _sample_step(scenario: Scenario, carry: LoopCarry, k: jax.Array):
     memory, tau, gains = scenario.controller.step(carry.memory, measurement, T)
 
     h = T / scenario.substeps
-    tau_w = scenario.disturbance.force(t, scenario.plant)
+    tau_w = scenario.disturbance.force(t, scenario.plant, held)
     first_rate = (dynamics(scenario.plant, X, tau, tau_w), g.s_dot)
-    X_next, s_next = rk4_hold(scenario, tau, t, X, s, h, first_rate)
+    X_next, s_next = rk4_hold(scenario, tau, held, t, X, s, h, first_rate)
     for j in range(1, scenario.substeps):
-        X_next, s_next = rk4_hold(scenario, tau, t + j * h, X_next, s_next, h)
+        X_next, s_next = rk4_hold(scenario, tau, held, t + j * h, X_next, s_next, h)
 
     valid = (
         jnp.all(jnp.isfinite(X_next))
@@ -187,14 +192,15 @@ def rollout(scenario: Scenario, *, record: bool = True, checkpoint: bool = False
     trading compute for the memory of reverse-mode gradients over long horizons.
     """
 
-    def body(carry, k):
-        carry, rec = _sample_step(scenario, carry, k)
+    def body(carry, inputs):
+        carry, rec = _sample_step(scenario, carry, inputs)
         return carry, (rec if record else None)
 
     if checkpoint:
         body = jax.checkpoint(body)
     ks = jnp.arange(scenario.n_samples, dtype=jnp.int32)
-    return jax.lax.scan(body, _initial_carry(scenario), ks)
+    held = scenario.disturbance.sequence(scenario.n_samples, scenario.control_period)
+    return jax.lax.scan(body, _initial_carry(scenario), (ks, held))
 
 
 def _status(carry: LoopCarry) -> Status:

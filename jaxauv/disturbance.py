@@ -1,8 +1,13 @@
 """Environmental disturbances τw acting on the plant (paper eq. 21, SPEC §7).
 
-A disturbance is a PyTree with ``force(t, plant) -> (5,)`` giving
-(τwu, τwv, τww [N], τwq, τwr [N m]) at time ``t`` for a plant with parameters ``plant``.
-It is evaluated at every RK4 stage time.
+A disturbance is a PyTree with two methods:
+
+- ``sequence(n_samples, T)``: per-sample data computed once before the loop (a PyTree with
+  leading axis n, or ``None``), e.g. a random process sampled at the control instants;
+- ``force(t, plant, held)``: (τwu, τwv, τww [N], τwq, τwr [N m]) at time ``t`` for a plant with
+  parameters ``plant``, ``held`` being this sample's slice of the sequence (zero-order hold).
+
+``force`` is evaluated at every RK4 stage time.
 """
 
 from __future__ import annotations
@@ -14,7 +19,8 @@ from jaxauv._pytree import pytree_dataclass
 from jaxauv.params import PlantParams
 
 
-def _masses(plant: PlantParams) -> jax.Array:
+def plant_masses(plant: PlantParams) -> jax.Array:
+    """(m11, m22, m33, m55, m66), the inertia each disturbance channel scales with."""
     return jnp.stack([plant.m11, plant.m22, plant.m33, plant.m55, plant.m66])
 
 
@@ -22,30 +28,52 @@ def _masses(plant: PlantParams) -> jax.Array:
 class NoDisturbance:
     """τw = 0."""
 
-    def force(self, t: jax.Array, plant: PlantParams) -> jax.Array:
+    def sequence(self, n_samples: int, T: jax.Array):
+        return None
+
+    def force(self, t: jax.Array, plant: PlantParams, held=None) -> jax.Array:
         return jnp.zeros(5, dtype=jnp.result_type(t, float))
 
 
 @pytree_dataclass
 class PaperDisturbance:
-    """τw* = c*·m*·d(t), d(t) = (1 + a sin(ωt))·1[t_on ≤ t ≤ t_off], eq. (21).
+    """τw* = c*·m*·d(t), d(t) = (1 + a sin(ωt + φ))·1[t_on ≤ t ≤ t_off], eq. (21).
 
     ``coefficients`` (5,) = (c_u, c_v, c_w, c_q, c_r); ``window`` (2,) = (t_on, t_off) [s];
-    ``amplitude`` a; ``omega`` ω [rad/s]; m* are the plant's m11, m22, m33, m55, m66.
+    ``amplitude`` a; ``omega`` ω [rad/s]; ``phase`` φ [rad] (0 in the paper); m* are the
+    plant's m11, m22, m33, m55, m66.
     """
 
     coefficients: jax.Array
     window: jax.Array
     amplitude: jax.Array = 0.1
     omega: jax.Array = 0.2
+    phase: jax.Array = 0.0
 
     def envelope(self, t: jax.Array) -> jax.Array:
         """d(t), the common time profile."""
         on = (t >= self.window[0]) & (t <= self.window[1])
-        return jnp.where(on, 1.0 + self.amplitude * jnp.sin(self.omega * t), 0.0)
+        return jnp.where(on, 1.0 + self.amplitude * jnp.sin(self.omega * t + self.phase), 0.0)
 
-    def force(self, t: jax.Array, plant: PlantParams) -> jax.Array:
-        return self.coefficients * _masses(plant) * self.envelope(t)
+    def sequence(self, n_samples: int, T: jax.Array):
+        return None
+
+    def force(self, t: jax.Array, plant: PlantParams, held=None) -> jax.Array:
+        return self.coefficients * plant_masses(plant) * self.envelope(t)
+
+
+@pytree_dataclass
+class SumDisturbance:
+    """The sum of several disturbances (e.g. the paper's plus an ocean current)."""
+
+    parts: tuple
+
+    def sequence(self, n_samples: int, T: jax.Array):
+        return tuple(p.sequence(n_samples, T) for p in self.parts)
+
+    def force(self, t: jax.Array, plant: PlantParams, held=None) -> jax.Array:
+        held = held if held is not None else (None,) * len(self.parts)
+        return sum(p.force(t, plant, h) for p, h in zip(self.parts, held))
 
 
 EXAMPLE1_COEFFICIENTS = (0.02, 0.05, 0.05, 0.02, 0.2)

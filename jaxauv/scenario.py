@@ -91,6 +91,7 @@ DEFAULTS: dict[str, Any] = {
         "window": list(dist.EXAMPLE1_WINDOW),
         "amplitude": 0.1,
         "omega": 0.2,
+        "phase": 0.0,
     },
 }
 
@@ -181,7 +182,11 @@ def build_scenario(config: dict) -> Scenario:
         disturbance = dist.NoDisturbance()
     elif d["kind"] == "paper":
         disturbance = dist.PaperDisturbance(
-            _array(d["coefficients"]), _array(d["window"]), _array(d["amplitude"]), _array(d["omega"])
+            _array(d["coefficients"]),
+            _array(d["window"]),
+            _array(d["amplitude"]),
+            _array(d["omega"]),
+            _array(d["phase"]),
         )
     else:
         raise ValueError(f"disturbance.kind is {d['kind']!r}; expected one of {DISTURBANCE_KINDS}")
