@@ -1,0 +1,547 @@
+"""Scenario files (SPEC §9): read, check and write the TOML that describes one run.
+
+A scenario file names only what differs from the defaults of SPEC §8 (``scenario.DEFAULTS``).
+``validate`` refuses a bad configuration where it enters, before anything is built or
+compiled: unknown keys (a typo is never silently ignored), wrong types and lengths,
+non-finite numbers and physically impossible values, each with a message that names the file,
+the dotted key, the value given and what was expected. ``dump_config`` writes a configuration
+back as TOML so that reading it again gives exactly the same configuration (floats are written
+with ``repr``); the tuning code saves its result with ``save_scenario``.
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import math
+import numbers
+import os
+import pathlib
+import re
+from typing import Any
+
+import numpy as np
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10: the same parser, packaged separately.
+    import tomli as tomllib
+
+from jaxauv.fuzzy import DEFUZZ_METHODS, FAMILIES, TNORMS
+from jaxauv.params import CASE_FACTORS, NOMINAL_VALUES, PARAM_NAMES
+from jaxauv.paths import PATH_KINDS
+from jaxauv.scenario import (
+    CONTROLLER_KINDS,
+    DEFAULTS,
+    DISTURBANCE_KINDS,
+    PATH_DEFAULTS,
+    Scenario,
+    build_scenario,
+    merge_defaults,
+)
+
+MODEL_NAMES = ("nominal", *CASE_FACTORS)
+MIN_FUZZY_RESOLUTION = 3
+# Relative tolerance on duration / control_period being a whole number: float division of a
+# duration written as n*T is off by a few ulps, a real mismatch by far more.
+WHOLE_SAMPLES_RTOL = 1e-9
+
+_MASSES = ("m11", "m22", "m33", "m55", "m66")
+_DAMPING = ("d11", "d22", "d33", "d55", "d66")
+_CHANNELS = "u, theta, psi"
+
+
+# --------------------------------------------------------------------------------------------
+# Checking
+
+
+class _Checks:
+    """Collects every problem of one configuration, so a user fixes a file in one pass."""
+
+    def __init__(self) -> None:
+        self.problems: list[str] = []
+
+    def fail(self, message: str) -> None:
+        self.problems.append(message)
+
+    def raise_if_any(self, source: str) -> None:
+        if len(self.problems) == 1:
+            raise ValueError(f"{source}: {self.problems[0]}")
+        if self.problems:
+            listed = "\n".join(f"  - {p}" for p in self.problems)
+            raise ValueError(f"{source}: {len(self.problems)} problems:\n{listed}")
+
+
+class _Bad:
+    """Marks a value that failed its check (its problem is already recorded)."""
+
+
+_BAD = _Bad()
+
+
+def _show(value: Any) -> str:
+    """The value as a user wrote it, with its kind where the kind is the problem."""
+    if isinstance(value, bool):
+        return f"{value!r} (a boolean)"
+    if isinstance(value, str):
+        return f"{value!r} (a string)"
+    if isinstance(value, dict):
+        text = repr(value)
+        return f"{text if len(text) <= 60 else text[:57] + '...'} (a table)"
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def _number(checks: _Checks, key: str, value: Any, bound: str = "") -> float | _Bad:
+    """A finite real number, optionally with ``bound`` in ("> 0", ">= 0")."""
+    if not _is_number(value):
+        checks.fail(f"{key} is {_show(value)}; expected a number")
+        return _BAD
+    x = float(value)
+    if not math.isfinite(x):
+        checks.fail(f"{key} is {x!r}; expected a finite number")
+        return _BAD
+    if (bound == "> 0" and not x > 0) or (bound == ">= 0" and not x >= 0):
+        checks.fail(f"{key} is {x!r}; expected a number {bound}")
+        return _BAD
+    return x
+
+
+def _integer(checks: _Checks, key: str, value: Any, minimum: int, what: str) -> int | _Bad:
+    if not isinstance(value, numbers.Integral) or isinstance(value, bool) or value < minimum:
+        checks.fail(f"{key} is {_show(value)}; expected {what}")
+        return _BAD
+    return int(value)
+
+
+def _choice(checks: _Checks, key: str, value: Any, allowed: tuple[str, ...]) -> str | _Bad:
+    if not isinstance(value, str) or value not in allowed:
+        listed = ", ".join(repr(a) for a in allowed)
+        checks.fail(f"{key} is {_show(value)}; expected one of {listed}")
+        return _BAD
+    return value
+
+
+def _vector(checks: _Checks, key: str, value: Any, labels: tuple[str, ...]) -> list | _Bad:
+    """A list of ``len(labels)`` finite numbers; ``labels`` name the entries in messages."""
+    n, names = len(labels), ", ".join(labels)
+    if not isinstance(value, list):
+        checks.fail(f"{key} is {_show(value)}; expected a list of {n} numbers ({names})")
+        return _BAD
+    if len(value) != n:
+        checks.fail(f"{key} has {len(value)} entries; expected {n} ({names}); got {_show(value)}")
+        return _BAD
+    out = [_number(checks, f"{key}[{i}]", v) for i, v in enumerate(value)]
+    return _BAD if any(x is _BAD for x in out) else out
+
+
+def _matrix(
+    checks: _Checks, key: str, value: Any, rows: tuple[str, ...], cols: tuple[str, ...]
+) -> list | _Bad:
+    """A list of ``len(rows)`` lists of ``len(cols)`` finite numbers."""
+    shape = f"{len(rows)} rows ({', '.join(rows)}) of {len(cols)} numbers ({', '.join(cols)})"
+    if not isinstance(value, list):
+        checks.fail(f"{key} is {_show(value)}; expected {shape}")
+        return _BAD
+    if len(value) != len(rows):
+        checks.fail(f"{key} has {len(value)} rows; expected {shape}; got {_show(value)}")
+        return _BAD
+    out = [_vector(checks, f"{key}[{i}]", row, cols) for i, row in enumerate(value)]
+    return _BAD if any(x is _BAD for x in out) else out
+
+
+def _suggest(key: str, valid: list[str]) -> str:
+    by_lower = {v.lower(): v for v in valid}
+    match = difflib.get_close_matches(key.lower(), list(by_lower), n=1, cutoff=0.6)
+    return f" (did you mean {by_lower[match[0]]!r}?)" if match else ""
+
+
+def _unknown_keys(
+    checks: _Checks, table: dict, valid: list[str], prefix: str, what: str = ""
+) -> None:
+    for k in table:
+        if not isinstance(k, str):
+            checks.fail(f"{prefix}{k!r} is not a key: keys are strings")
+        elif k not in valid:
+            where = what or (f"in [{prefix[:-1]}]" if prefix else "at the top level")
+            checks.fail(
+                f"{prefix}{k} is not a known key{_suggest(k, valid)}; "
+                f"expected {where} one of: {', '.join(valid)}"
+            )
+
+
+def _parameters(checks: _Checks, key: str, value: Any) -> str | dict | _Bad:
+    """A model name, or a table of plant parameters completed from the nominal values."""
+    names = ", ".join(repr(m) for m in MODEL_NAMES)
+    if isinstance(value, str):
+        return _choice(checks, key, value, MODEL_NAMES)
+    if not isinstance(value, dict):
+        checks.fail(
+            f"{key} is {_show(value)}; expected a model name ({names}) "
+            f"or a table of parameters ({', '.join(PARAM_NAMES)})"
+        )
+        return _BAD
+    _unknown_keys(checks, value, list(PARAM_NAMES), f"{key}.", "a parameter name,")
+    out: dict[str, Any] = {}
+    for name in PARAM_NAMES:
+        given = value.get(name, NOMINAL_VALUES[name])
+        bound = "> 0" if name in (*_MASSES, "W") else ">= 0" if name in _DAMPING else ""
+        out[name] = _number(checks, f"{key}.{name}", given, bound)
+    return _BAD if any(x is _BAD for x in out.values()) else out
+
+
+def _to_plain(value: Any) -> Any:
+    """Python lists, floats, ints in place of tuples, NumPy and JAX arrays and scalars."""
+    if isinstance(value, dict):
+        return {k: _to_plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_to_plain(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    if hasattr(value, "__array__") and hasattr(value, "shape"):  # np.ndarray, jax.Array
+        return np.asarray(value).tolist()
+    return value
+
+
+def _check_structure(checks: _Checks, config: dict) -> None:
+    """Tables are tables and every key is known (before defaults are merged in)."""
+    _unknown_keys(checks, config, list(DEFAULTS), "")
+    for table, default in DEFAULTS.items():
+        if table not in config or not isinstance(default, dict):
+            continue
+        given = config[table]
+        if not isinstance(given, dict):
+            checks.fail(f"{table} is {_show(given)}; expected a table [{table}]")
+            continue
+        if table == "path":
+            _check_path_keys(checks, given)
+            continue
+        _unknown_keys(checks, given, list(default), f"{table}.")
+        for sub, sub_default in default.items():
+            if isinstance(sub_default, dict) and sub in given:
+                if not isinstance(given[sub], dict):
+                    checks.fail(
+                        f"{table}.{sub} is {_show(given[sub])}; expected a table "
+                        f"({', '.join(sub_default)})"
+                    )
+                else:
+                    _unknown_keys(checks, given[sub], list(sub_default), f"{table}.{sub}.")
+
+
+def _check_path_keys(checks: _Checks, path: dict) -> None:
+    kind = path.get("kind", DEFAULTS["path"]["kind"])
+    valid_kinds = ", ".join(repr(k) for k in PATH_DEFAULTS)
+    if kind == "custom":
+        checks.fail(
+            "path.kind is 'custom': a custom path is a Python function and cannot come from a "
+            "scenario file; load a file with another kind and replace its path in Python "
+            "(dataclasses.replace(scenario, path=jaxauv.CustomPath(fn))), or use one of "
+            f"{valid_kinds}"
+        )
+        return
+    if not isinstance(kind, str) or kind not in PATH_DEFAULTS or kind not in PATH_KINDS:
+        checks.fail(f"path.kind is {_show(kind)}; expected one of {valid_kinds}")
+        return
+    valid = ["kind", *PATH_DEFAULTS[kind]]
+    for key in path:
+        if key in valid:
+            continue
+        owners = [repr(k) for k, keys in PATH_DEFAULTS.items() if key in keys]
+        if owners:  # a parameter of another kind: say so rather than suggest a typo fix
+            checks.fail(
+                f"path.{key} is not a parameter of path kind {kind!r} (it belongs to "
+                f"{', '.join(owners)}); expected one of: {', '.join(valid)}"
+            )
+        else:
+            _unknown_keys(checks, {key: path[key]}, valid, "path.", f"for path kind {kind!r}")
+
+
+def _check_values(checks: _Checks, c: dict) -> dict:
+    """Every value of the merged configuration ``c``; returns it normalised (floats, lists)."""
+    out = copy.deepcopy(c)
+    if not isinstance(c["name"], str):
+        checks.fail(f"name is {_show(c['name'])}; expected a string")
+
+    duration = out["duration"] = _number(checks, "duration", c["duration"], "> 0")
+    period = out["control_period"] = _number(checks, "control_period", c["control_period"], "> 0")
+    out["substeps"] = _integer(checks, "substeps", c["substeps"], 1, "a positive integer")
+    if duration is not _BAD and period is not _BAD:
+        n = duration / period
+        if abs(n - round(n)) > WHOLE_SAMPLES_RTOL * n:
+            whole = float(f"{max(round(n), 1) * period:.12g}")  # drop the division's ulps
+            checks.fail(
+                f"duration is {duration!r} s, which is {n:.6g} control periods of {period!r} s; "
+                f"expected a whole number of samples (e.g. duration = {whole!r})"
+            )
+
+    path = c["path"]
+    for key, value in path.items():
+        if key == "kind":
+            continue
+        if key in ("start", "direction"):
+            out["path"][key] = vec = _vector(checks, f"path.{key}", value, ("x", "y", "z"))
+            if key == "direction" and vec is not _BAD and not any(vec):
+                checks.fail(f"path.direction is {vec!r}; expected a non-zero vector")
+        else:
+            out["path"][key] = _number(checks, f"path.{key}", value)
+
+    init = c["initial"]
+    out["initial"]["position"] = _vector(
+        checks, "initial.position", init["position"], ("x", "y", "z")
+    )
+    attitude = out["initial"]["attitude"] = _vector(
+        checks, "initial.attitude", init["attitude"], ("theta", "psi")
+    )
+    if attitude is not _BAD and not abs(attitude[0]) < math.pi / 2:
+        checks.fail(
+            f"initial.attitude[0] (theta) is {attitude[0]!r}; expected |theta| < pi/2 "
+            f"({math.pi / 2!r}): the kinematics divide by cos(theta)"
+        )
+    out["initial"]["velocity"] = _vector(
+        checks, "initial.velocity", init["velocity"], ("u", "v", "w", "q", "r")
+    )
+    out["initial"]["s"] = _number(checks, "initial.s", init["s"])
+
+    for key, value in c["guidance"].items():
+        bound = "> 0" if key in ("speed", "delta_y", "delta_z") else ""
+        out["guidance"][key] = _number(checks, f"guidance.{key}", value, bound)
+
+    ctrl, octrl = c["controller"], out["controller"]
+    _choice(checks, "controller.kind", ctrl["kind"], CONTROLLER_KINDS)
+    octrl["model"] = _parameters(checks, "controller.model", ctrl["model"])
+    channels = tuple(_CHANNELS.split(", "))
+    for key in ("kp0", "ki0", "kd0"):
+        octrl[key] = _vector(checks, f"controller.{key}", ctrl[key], channels)
+    octrl["input_scale"] = _matrix(
+        checks, "controller.input_scale", ctrl["input_scale"], channels, ("g_e", "g_ec")
+    )
+    octrl["output_scale"] = _matrix(
+        checks, "controller.output_scale", ctrl["output_scale"], channels, ("h_p", "h_i", "h_d")
+    )
+    bs = ctrl["backstepping"]
+    for key in ("c_theta", "c_psi"):
+        octrl["backstepping"][key] = _number(checks, f"controller.backstepping.{key}", bs[key])
+    octrl["backstepping"]["k"] = _vector(
+        checks, "controller.backstepping.k", bs["k"], ("k1", "k2", "k3", "k4", "k5")
+    )
+
+    fz = c["fuzzy"]
+    _choice(checks, "fuzzy.family", fz["family"], FAMILIES)
+    sets = fz["sets"]
+    if isinstance(sets, bool) or not isinstance(sets, numbers.Integral) or sets not in (5, 7):
+        checks.fail(f"fuzzy.sets is {_show(sets)}; expected the integer 5 or 7")
+    else:
+        out["fuzzy"]["sets"] = int(sets)
+    _choice(checks, "fuzzy.tnorm", fz["tnorm"], TNORMS)
+    _choice(checks, "fuzzy.defuzz", fz["defuzz"], DEFUZZ_METHODS)
+    out["fuzzy"]["resolution"] = _integer(
+        checks,
+        "fuzzy.resolution",
+        fz["resolution"],
+        MIN_FUZZY_RESOLUTION,
+        f"an integer >= {MIN_FUZZY_RESOLUTION}",
+    )
+
+    out["plant"]["params"] = _parameters(checks, "plant.params", c["plant"]["params"])
+
+    d, od = c["disturbance"], out["disturbance"]
+    _choice(checks, "disturbance.kind", d["kind"], DISTURBANCE_KINDS)
+    od["coefficients"] = _vector(
+        checks, "disturbance.coefficients", d["coefficients"], ("c_u", "c_v", "c_w", "c_q", "c_r")
+    )
+    window = od["window"] = _vector(checks, "disturbance.window", d["window"], ("t_on", "t_off"))
+    if window is not _BAD and not window[0] <= window[1]:
+        checks.fail(f"disturbance.window is {window!r}; expected t_on <= t_off")
+    for key in ("amplitude", "omega", "phase"):
+        od[key] = _number(checks, f"disturbance.{key}", d[key])
+    return out
+
+
+def validate(config: dict, source: str = "<scenario>") -> dict:
+    """Check a scenario configuration (SPEC §9) and return it with every default filled in.
+
+    Args:
+        config: a table as read from a scenario file; tuples and NumPy/JAX arrays are accepted
+            in place of lists (so tuned gains can be saved directly).
+        source: where ``config`` came from (a file path), the start of every message.
+
+    Returns:
+        A new dictionary laid out like ``scenario.DEFAULTS``: numbers as Python floats
+        (``substeps``, ``fuzzy.sets``, ``fuzzy.resolution`` as ints), arrays as nested lists,
+        a parameter table completed from the nominal values.
+
+    Raises:
+        ValueError: naming each offending dotted key, its value and what was expected.
+    """
+    checks = _Checks()
+    config = _to_plain(config)
+    if not isinstance(config, dict):
+        raise ValueError(f"{source}: the configuration is {_show(config)}; expected a table")
+    _check_structure(checks, config)
+    checks.raise_if_any(source)  # merging needs the tables to be tables
+    out = _check_values(checks, merge_defaults(config))
+    checks.raise_if_any(source)
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Reading
+
+
+def _read_toml(path: str | os.PathLike) -> dict:
+    p = pathlib.Path(path)
+    try:
+        data = p.read_bytes()
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{p}: no such scenario file") from None
+    except IsADirectoryError:
+        raise ValueError(f"{p}: is a directory; expected a scenario file (.toml)") from None
+    try:
+        return tomllib.loads(data.decode("utf-8"))
+    except UnicodeDecodeError as err:
+        raise ValueError(f"{p}: not UTF-8 text ({err.reason} at byte {err.start})") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ValueError(f"{p}: not valid TOML: {err}") from None
+
+
+def load_config(path: str | os.PathLike) -> dict:
+    """The checked configuration of a scenario file, every default filled in.
+
+    A file that gives no ``name`` is named after the file (its stem).
+
+    Raises:
+        FileNotFoundError: the file does not exist.
+        ValueError: the file is not TOML, or fails ``validate`` (messages start with the path).
+    """
+    raw = _read_toml(path)
+    if isinstance(raw, dict) and "name" not in raw:
+        raw["name"] = pathlib.Path(path).stem
+    return validate(raw, source=str(path))
+
+
+def load_scenario(path: str | os.PathLike) -> Scenario:
+    """Read, check and build the ``Scenario`` of a scenario file (SPEC §9)."""
+    return build_scenario(load_config(path))
+
+
+# --------------------------------------------------------------------------------------------
+# Writing: a small TOML emitter for what scenario files hold (tables, arrays, numbers,
+# strings, booleans), so that the project needs no TOML-writing dependency.
+
+# Trailing comments that make a written file readable on its own.
+_COMMENTS = {
+    "duration": "s",
+    "control_period": "s, T",
+    "substeps": "RK4 steps per sample",
+    "initial.attitude": "theta, psi [rad]",
+    "initial.velocity": "u, v, w, q, r",
+    "guidance.speed": "Ud [m/s]",
+    "controller.kp0": "(u, theta, psi)",
+    "controller.ki0": "(u, theta, psi)",
+    "controller.kd0": "(u, theta, psi)",
+    "controller.input_scale": "per channel (g_e, g_ec)",
+    "controller.output_scale": "per channel (h_p, h_i, h_d)",
+    "controller.backstepping.k": "k1 ... k5",
+    "disturbance.coefficients": "c_u, c_v, c_w, c_q, c_r",
+    "disturbance.window": "t_on, t_off [s]",
+}
+
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def _toml_string(s: str) -> str:
+    escapes = {
+        '"': '\\"',
+        "\\": "\\\\",
+        "\b": "\\b",
+        "\t": "\\t",
+        "\n": "\\n",
+        "\f": "\\f",
+        "\r": "\\r",
+    }
+    out = []
+    for ch in s:
+        if ch in escapes:
+            out.append(escapes[ch])
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:  # TOML forbids raw control characters
+            out.append(f"\\u{ord(ch):04X}")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
+
+
+def _toml_key(key: Any) -> str:
+    if not isinstance(key, str):
+        raise TypeError(f"TOML keys are strings; got {key!r}")
+    return key if _BARE_KEY.fullmatch(key) else _toml_string(key)
+
+
+def _toml_value(value: Any, key: str) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, numbers.Integral):
+        return str(int(value))
+    if isinstance(value, numbers.Real):
+        x = float(value)
+        if math.isnan(x):
+            return "nan"
+        return repr(x)  # shortest string that reads back as the same float ("inf" too)
+    if isinstance(value, str):
+        return _toml_string(value)
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v, key) for v in value) + "]"
+    if isinstance(value, dict):
+        items = ", ".join(f"{_toml_key(k)} = {_toml_value(v, key)}" for k, v in value.items())
+        return "{ " + items + " }" if items else "{}"
+    raise TypeError(f"{key} is {value!r} ({type(value).__name__}); TOML cannot hold it")
+
+
+def _emit_table(lines: list[str], table: dict, prefix: tuple[str, ...]) -> None:
+    # TOML: a table's own key/value pairs come before its sub-tables' headers.
+    for k, v in table.items():
+        if not isinstance(v, dict):
+            dotted = ".".join((*prefix, str(k)))
+            line = f"{_toml_key(k)} = {_toml_value(v, dotted)}"
+            if dotted in _COMMENTS:
+                line += f"  # {_COMMENTS[dotted]}"
+            lines.append(line)
+    for k, v in table.items():
+        if isinstance(v, dict):
+            name = (*prefix, _toml_key(k))
+            if lines:
+                lines.append("")
+            lines.append(f"[{'.'.join(name)}]")
+            _emit_table(lines, v, name)
+
+
+def dump_config(config: dict, header: str | None = None) -> str:
+    """``config`` as TOML text; ``tomllib.loads`` of it gives ``config`` back exactly.
+
+    Tuples and NumPy/JAX arrays are written as arrays. ``header`` (may span lines) is written
+    first as ``#`` comments. The configuration is written as given: pass it through
+    ``validate`` first to write out every default.
+    """
+    plain = _to_plain(config)
+    if not isinstance(plain, dict):
+        raise TypeError(f"a configuration is a dict; got {type(config).__name__}")
+    lines: list[str] = []
+    if header:
+        lines += [f"# {line}".rstrip() for line in header.splitlines()]
+        lines.append("")
+    _emit_table(lines, plain, ())
+    return "\n".join(lines) + "\n"
+
+
+def save_scenario(config: dict, path: str | os.PathLike, header: str | None = None) -> None:
+    """Check ``config`` and write it, every default filled in, as a scenario file at ``path``.
+
+    Raises:
+        ValueError: ``config`` fails ``validate`` (nothing is written).
+    """
+    full = validate(config, source=str(path))
+    text = dump_config(full, header)
+    pathlib.Path(path).write_text(text, encoding="utf-8")
