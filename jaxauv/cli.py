@@ -1,0 +1,355 @@
+"""The ``jaxauv`` command line: ``jaxauv simulate SCENARIO.toml --out DIR`` and plugged-in commands.
+
+``jaxauv simulate`` runs one scenario file (SPEC §9) and writes, into ``DIR``:
+
+- ``trajectory.npz``: the ``Trajectory`` fields ``t, state, s, error, tau, gains`` and
+  ``status_diverged``, ``status_first_bad``;
+- ``metrics.json``: MSE [m²], MAE [m], max error [m], divergence, compile and run times [s],
+  final speeds and their mean over the last 10 % of the run;
+- ``path_3d.png path_xy.png errors.png control_inputs.png speeds.png gains.png``.
+
+Adding a subcommand
+-------------------
+The parser is built here; every other subcommand registers itself. A command module
+defines ``register``, which adds one parser to argparse's subparsers and sets ``func`` to a
+function ``(args: argparse.Namespace) -> int`` (the exit code)::
+
+    def register(subparsers):
+        p = subparsers.add_parser("reproduce", help="rerun the paper's Tables 7 and 8")
+        p.add_argument("--out", required=True, help="output directory")
+        p.set_defaults(func=run_command)
+
+    def run_command(args) -> int:
+        scenario = jaxauv.cli.load_scenario_file(args.scenario)  # one-line errors, exit 2
+        ...
+        return 0
+
+``register`` is looked up in two places:
+
+- the built-in command modules ``BUILTIN_COMMAND_MODULES`` (``jaxauv.reproduce``,
+  ``jaxauv.montecarlo``); one that does not exist yet is skipped, but any other import error
+  in it is raised, so a broken module is never silently missing;
+- every entry point of the group ``jaxauv.commands``, each naming a ``register`` function.
+  This is how a package that depends on jaxauv (``optimize``'s ``tune``) adds a command
+  without jaxauv importing it. In its ``pyproject.toml``::
+
+      [project.entry-points."jaxauv.commands"]
+      tune = "optimize.cli:register"
+
+  An entry point that fails to load or register is reported on stderr as a one-line warning
+  and left out, so a broken third-party plugin cannot disable ``jaxauv simulate``.
+
+A command reports a user's mistake (a missing or bad file, a bad option) by raising
+``CommandError``: ``main`` prints ``jaxauv <command>: error: <message>`` on one line of stderr
+and exits with status 2, without a traceback. Other exceptions are bugs and propagate.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.metadata
+import json
+import math
+import pathlib
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+
+import jax
+import numpy as np
+
+PROG = "jaxauv"
+BUILTIN_COMMAND_MODULES = ("jaxauv.reproduce", "jaxauv.montecarlo")
+ENTRY_POINT_GROUP = "jaxauv.commands"
+USAGE_ERROR = 2  # argparse's exit status for a usage error; used for every user mistake
+
+FIGURES = ("path_3d", "path_xy", "errors", "control_inputs", "speeds", "gains")
+TRAJECTORY_FIELDS = ("t", "state", "s", "error", "tau", "gains")
+SPEED_NAMES = ("u", "v", "w", "q", "r", "U")
+# Fraction of the (valid part of the) run over which metrics.json averages the speeds: the
+# settled values that SPEC §8 compares with the paper's §4.2.
+SETTLED_FRACTION = 0.1
+
+
+class CommandError(Exception):
+    """A user's mistake (missing or bad file, bad option): one line on stderr, exit status 2."""
+
+
+def _one_line(message: str) -> str:
+    """A possibly multi-line message (a list of problems) joined onto one line."""
+    lines = [line.strip() for line in str(message).splitlines() if line.strip()]
+    if len(lines) <= 1:
+        return lines[0] if lines else ""
+    return lines[0] + " " + "; ".join(line.removeprefix("- ") for line in lines[1:])
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def load_config_file(path: str | pathlib.Path, duration: float | None = None) -> dict:
+    """The checked configuration of a scenario file, optionally with its duration replaced.
+
+    Raises:
+        CommandError: the file is missing, unreadable or invalid, or ``duration`` is.
+    """
+    from jaxauv.scenario_file import load_config, validate
+
+    try:
+        config = load_config(path)
+        if duration is not None:
+            config["duration"] = duration
+            config = validate(config, source=f"{path} with --duration {duration!r}")
+    except FileNotFoundError:
+        raise CommandError(f"scenario file not found: {path}") from None
+    except ValueError as err:  # tomllib.TOMLDecodeError is a ValueError too
+        raise CommandError(_one_line(str(err))) from None
+    except OSError as err:
+        raise CommandError(f"cannot read scenario file {path}: {err.strerror or err}") from None
+    return config
+
+
+def load_scenario_file(path: str | pathlib.Path, duration: float | None = None):
+    """``Scenario`` of a scenario file (SPEC §9), optionally with its duration replaced.
+
+    Raises:
+        CommandError: as :func:`load_config_file`.
+    """
+    from jaxauv.scenario import build_scenario
+
+    return build_scenario(load_config_file(path, duration))
+
+
+def prepare_output_dir(path: str | pathlib.Path) -> pathlib.Path:
+    """Create ``path`` (and parents) and check that it can be written, before anything runs.
+
+    Raises:
+        CommandError: it cannot be created or written.
+    """
+    out = pathlib.Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=out, prefix=".jaxauv-write-check-"):
+            pass
+    except OSError as err:
+        reason = err.strerror or str(err)
+        raise CommandError(f"cannot write to output directory {out}: {reason}") from None
+    return out
+
+
+def _finite_or_none(x) -> float | None:
+    """JSON has no NaN: an undefined number (a diverged run's MSE) is written as null."""
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def run_metrics(scenario, trajectory, compile_time: float, run_time: float) -> dict:
+    """The content of ``metrics.json`` for one run.
+
+    ``mse`` [m²], ``mae`` [m] are ``jaxauv.metrics.mse/mae``; they and ``max_error`` [m] are
+    null for a diverged run. Speeds [m/s, rad/s] are taken over the valid samples only: the
+    final one and the mean over the last ``SETTLED_FRACTION`` of them.
+    """
+    from jaxauv import metrics
+
+    T = float(scenario.control_period)
+    n = int(trajectory.t.shape[0])
+    diverged = bool(trajectory.status.diverged)
+    first_bad = int(trajectory.status.first_bad)
+    n_valid = min(max(first_bad, 1), n) if diverged else n
+
+    error_norm = np.linalg.norm(np.asarray(trajectory.error), axis=-1)
+    state = np.asarray(trajectory.state)[:n_valid]
+    velocity = np.concatenate(
+        [state[:, 5:10], np.linalg.norm(state[:, 5:8], axis=-1, keepdims=True)], axis=-1
+    )
+    settled = velocity[-max(1, math.ceil(SETTLED_FRACTION * n_valid)) :]
+    return {
+        "name": scenario.name,
+        "duration": n * T,
+        "control_period": T,
+        "n_samples": n,
+        "mse": _finite_or_none(metrics.mse(trajectory)),
+        "mae": _finite_or_none(metrics.mae(trajectory)),
+        "max_error": None if diverged else _finite_or_none(error_norm.max()),
+        "diverged": diverged,
+        "first_bad_sample": first_bad if diverged else None,
+        "first_bad_time": first_bad * T if diverged else None,
+        "compile_time": compile_time,
+        "run_time": run_time,
+        "final_speeds": dict(zip(SPEED_NAMES, map(float, velocity[-1]))),
+        "mean_speeds_last_10_percent": dict(zip(SPEED_NAMES, map(float, settled.mean(axis=0)))),
+        "units": {
+            "mse": "m^2", "mae": "m", "max_error": "m", "duration": "s", "control_period": "s",
+            "first_bad_time": "s", "compile_time": "s", "run_time": "s",
+            "speeds": "u, v, w, U in m/s; q, r in rad/s",
+        },
+    }
+
+
+def timed_simulate(scenario):
+    """``(trajectory, compile_time, run_time)`` [s] of ``jaxauv.simulate(scenario)``.
+
+    Compiles ahead of time so that the two are measured apart; the program is the one
+    ``simulate`` itself would run.
+    """
+    from jaxauv.closed_loop import simulate
+
+    start = time.perf_counter()
+    compiled = simulate.lower(scenario).compile()
+    compiled_at = time.perf_counter()
+    trajectory = jax.block_until_ready(compiled(scenario))
+    done = time.perf_counter()
+    return jax.tree_util.tree_map(np.asarray, trajectory), compiled_at - start, done - compiled_at
+
+
+def write_figures(out: pathlib.Path, scenario, runs) -> list[pathlib.Path]:
+    """The six standard figures of ``runs`` (``(label, trajectory)`` pairs) into ``out``."""
+    from jaxauv import plots
+
+    windows = plots.disturbance_windows(scenario)
+    figures = {
+        "path_3d": lambda: plots.path_3d(runs, scenario.path),
+        "path_xy": lambda: plots.path_xy(runs, scenario.path),
+        "errors": lambda: plots.errors(runs, windows),
+        "control_inputs": lambda: plots.control_inputs(runs, windows),
+        "speeds": lambda: plots.speeds(runs, windows),
+        "gains": lambda: plots.gains(runs, windows),
+    }
+    paths = []
+    for name in FIGURES:
+        path = out / f"{name}.png"
+        plots.save(figures[name](), path)
+        paths.append(path)
+    return paths
+
+
+# ----------------------------------------------------------------------------- simulate
+
+
+def simulate_command(args: argparse.Namespace) -> int:
+    """``jaxauv simulate``: run one scenario file, write trajectory, metrics and figures."""
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise CommandError(f"--duration is {args.duration!r}; expected a number of seconds > 0")
+    scenario = load_scenario_file(args.scenario, args.duration)
+    out = prepare_output_dir(args.out)
+
+    trajectory, compile_time, run_time = timed_simulate(scenario)
+    summary = run_metrics(scenario, trajectory, compile_time, run_time)
+
+    np.savez(
+        out / "trajectory.npz",
+        **{name: getattr(trajectory, name) for name in TRAJECTORY_FIELDS},
+        status_diverged=trajectory.status.diverged,
+        status_first_bad=trajectory.status.first_bad,
+    )
+    (out / "metrics.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    write_figures(out, scenario, [(scenario.name, trajectory)])
+
+    print(_summary_text(summary, out))
+    return 0
+
+
+def _summary_text(m: dict, out: pathlib.Path) -> str:
+    lines = [f"{m['name']}: {m['n_samples']} samples of {m['control_period']:g} s "
+             f"({m['duration']:g} s)"]
+    if m["diverged"]:
+        lines.append(f"  status: DIVERGED at sample {m['first_bad_sample']} "
+                     f"(t = {m['first_bad_time']:.2f} s); MSE and MAE are undefined")
+    else:
+        lines.append(f"  MSE {m['mse']:.4f} m^2   MAE {m['mae']:.4f} m   "
+                     f"max error {m['max_error']:.3f} m")
+        lines.append("  status: ok")
+    lines[-1] += f"   (compile {m['compile_time']:.1f} s, run {m['run_time']:.3f} s)"
+    lines.append(f"  wrote trajectory.npz, metrics.json and {len(FIGURES)} figures to {out}")
+    return "\n".join(lines)
+
+
+def _register_simulate(subparsers) -> None:
+    p = subparsers.add_parser(
+        "simulate",
+        help="run one scenario file and write its trajectory, metrics and figures",
+        description="Run one scenario file (SPEC §9) and write trajectory.npz, metrics.json and "
+        f"the figures {', '.join(f + '.png' for f in FIGURES)} into the output directory.",
+    )
+    p.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
+    p.add_argument(
+        "--duration", type=float, metavar="D",
+        help="run for D seconds instead of the file's duration",
+    )
+    p.set_defaults(func=simulate_command)
+
+
+# ----------------------------------------------------------------------------- registry
+
+
+def _register_builtin(subparsers, module_name: str) -> None:
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as err:
+        if err.name == module_name:  # not written yet; a missing dependency inside it is a bug
+            return
+        raise
+    module.register(subparsers)
+
+
+def _register_entry_points(subparsers) -> None:
+    for entry_point in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
+        try:
+            entry_point.load()(subparsers)
+        except Exception as err:  # a broken plugin must not take the other commands down
+            print(
+                f"{PROG}: warning: command plugin {entry_point.name!r} ({entry_point.value}) "
+                f"left out: {type(err).__name__}: {_one_line(str(err))}",
+                file=sys.stderr,
+            )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``jaxauv`` parser with ``simulate``, the built-in command modules and plugins."""
+    parser = argparse.ArgumentParser(
+        prog=PROG,
+        description="Differentiable AUV 3D path-following simulator (Xiang, Yu, Zhang 2017).",
+    )
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
+    _register_simulate(subparsers)
+    for module_name in BUILTIN_COMMAND_MODULES:
+        _register_builtin(subparsers, module_name)
+    _register_entry_points(subparsers)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``jaxauv`` command line; returns the exit status.
+
+    Args:
+        argv: the arguments after the program name; default ``sys.argv[1:]``.
+    """
+    # Before any JAX array exists: the paper's numbers need double precision.
+    jax.config.update("jax_enable_x64", True)
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exit_:  # --help, or a usage error argparse already printed
+        return exit_.code if isinstance(exit_.code, int) else USAGE_ERROR
+    if getattr(args, "func", None) is None:
+        parser.print_help(sys.stderr)
+        return USAGE_ERROR
+    try:
+        return int(args.func(args))
+    except CommandError as err:
+        print(f"{PROG} {args.command}: error: {_one_line(str(err))}", file=sys.stderr)
+        return USAGE_ERROR
+    except KeyboardInterrupt:
+        print(f"{PROG} {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    # Run the imported module's main, not this __main__ copy: plugins raise jaxauv.cli's
+    # CommandError, which a second copy of the class would not catch.
+    from jaxauv.cli import main as _main
+
+    raise SystemExit(_main())
