@@ -1,0 +1,564 @@
+"""Mamdani fuzzy gain scheduler, SPEC §5 (the paper's §3.3, Tables 2–5).
+
+Two inputs, the error ``e`` and its change ``ec``, fire a rule base whose consequents are
+fuzzy sets of the three gain increments ``(dkp, dki, dkd)``. Inference is Mamdani: a t-norm
+(min or product) of the two input grades gives each rule's activation, implication is min,
+aggregation is max, and the aggregated output set is defuzzified.
+
+Everything here is pure JAX on a :class:`FuzzySystem` PyTree whose membership parameters,
+universes and rule weights are traced leaves, so :func:`infer` can be ``jit``-ed, ``vmap``-ed,
+run inside ``lax.scan`` and differentiated with respect to any of them. Loops appear only over
+the (static, small) number of fuzzy sets.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.scipy.special import ndtr
+
+from jaxauv._pytree import pytree_dataclass, static_field
+
+__all__ = [
+    "FuzzySystem",
+    "paper_system",
+    "membership",
+    "firing_strengths",
+    "output_set_strengths",
+    "aggregated_output",
+    "infer",
+    "paper_rule_indices",
+]
+
+FAMILIES = ("triangular", "gaussian")
+TNORMS = ("min", "product")
+DEFUZZ_METHODS = ("centroid", "exact", "centre_of_sets")
+
+# Points of the composite Simpson rule behind the Gaussian family's "exact" centroid (odd, so
+# the rule applies; 2000 panels make the quadrature error small next to the kinks that min and
+# max put in the aggregated set).
+GAUSSIAN_EXACT_POINTS = 2001
+
+LABELS_7 = ("NB", "NM", "NS", "ZE", "PS", "PM", "PB")
+LABELS_5 = ("NB", "NS", "ZE", "PS", "PB")
+
+# SPEC §5 rule tables, rows = e (NB..PB), columns = ec (NB..PB).
+_PAPER_RULES_7 = {
+    "dkp": """
+        PB PB PM PM PS ZE ZE
+        PB PB PM PS PS ZE NS
+        PB PM PM PS ZE NS NS
+        PB PM PS ZE NS NM NM
+        PS PS ZE NS NS NM NM
+        PS ZE NS NM NM NM NB
+        ZE ZE NM NM NM NB NB
+    """,
+    "dki": """
+        NB NB NM NM NS ZE ZE
+        NB NB NM NS NS ZE ZE
+        NB NM NS NS ZE PS PS
+        NM NM NS ZE PS PM PM
+        NM NS ZE PS PS PM PB
+        ZE ZE PS PS PM PB PB
+        ZE ZE PS PM PM PB PB
+    """,
+    "dkd": """
+        PS NS NB NB NB NM PS
+        PS NS NB NM NM NS ZE
+        ZE NS NM NM NS NS ZE
+        ZE NS NS NS NS NS ZE
+        ZE ZE ZE ZE ZE ZE ZE
+        PS NS PS PS PS PB PB
+        PS PM PM PM PS PS PB
+    """,
+}
+
+# SPEC §5 universes [reconstructed]: (lo, hi) per variable.
+_PAPER_INPUT_UNIVERSE = ((-0.3, 0.3), (-1.5, 1.5))  # e, ec
+_PAPER_OUTPUT_UNIVERSE = ((0.0, 3.0), (-0.005, 0.005), (-1.0, 4.0))  # dkp, dki, dkd
+
+
+@pytree_dataclass
+class FuzzySystem:
+    """A two-input, three-output Mamdani fuzzy system with ``n`` sets per variable.
+
+    Fields (all arrays are traced leaves; the strings and ``resolution`` are static):
+
+    - ``input_universe``: (2, 2), rows (e, ec), columns (lo, hi). Inputs are clipped to it.
+    - ``input_centres``: (2, n), set centres per input, ascending.
+    - ``input_widths``: (2, n) Gaussian sigmas, or ``None`` for the triangular family.
+    - ``output_universe``: (3, 2), rows (dkp, dki, dkd), columns (lo, hi).
+    - ``output_centres``: (3, n), ascending.
+    - ``output_widths``: (3, n) or ``None``.
+    - ``rules``: (3, n, n, n), indexed [output, e-set, ec-set, output-set]: consequent weights.
+      One-hot along the last axis is the classical rule table; continuous non-negative
+      weights (a soft assignment over output sets) are allowed, for rule tuning.
+    - ``family``: ``"triangular"`` (set j peaks at c_j, feet at c_{j-1}, c_{j+1}; the end
+      sets are shoulders, 1 below c_0 / above c_{n-1}) or ``"gaussian"``
+      (exp(-(x - c)^2 / (2 sigma^2))).
+    - ``tnorm``: ``"min"`` or ``"product"``, combining the two input grades of a rule.
+    - ``defuzz``: ``"centroid"`` (discrete centroid over ``resolution`` evenly spaced points
+      of each output universe: MATLAB's and the paper's, reproduces Table 5), ``"exact"``
+      (continuous centroid of the aggregated set) or ``"centre_of_sets"`` (smooth surrogate
+      for gradients). See :func:`infer`.
+    - ``resolution``: points of the discrete centroid grid.
+    """
+
+    input_universe: jax.Array
+    input_centres: jax.Array
+    input_widths: jax.Array | None
+    output_universe: jax.Array
+    output_centres: jax.Array
+    output_widths: jax.Array | None
+    rules: jax.Array
+    family: str = static_field(default="triangular")
+    tnorm: str = static_field(default="min")
+    defuzz: str = static_field(default="centroid")
+    resolution: int = static_field(default=101)
+
+    def __post_init__(self) -> None:
+        # Only static fields are checked here: unflattening under jit/vmap rebuilds the
+        # dataclass with tracers (or placeholders) as leaves, which must not be inspected.
+        _check_choice("FuzzySystem.family", self.family, FAMILIES)
+        _check_choice("FuzzySystem.tnorm", self.tnorm, TNORMS)
+        _check_choice("FuzzySystem.defuzz", self.defuzz, DEFUZZ_METHODS)
+        if not isinstance(self.resolution, (int, np.integer)) or self.resolution < 2:
+            raise ValueError(f"FuzzySystem.resolution is {self.resolution!r}; expected an int >= 2")
+
+
+def _check_choice(name: str, value: object, allowed: tuple[str, ...]) -> None:
+    if value not in allowed:
+        raise ValueError(f"{name} is {value!r}; expected one of {allowed}")
+
+
+def _check_system(system: FuzzySystem) -> int:
+    """Refuse inconsistent shapes (static, so safe under tracing); return n."""
+    n = system.input_centres.shape[-1]
+    expected = {
+        "input_universe": (2, 2),
+        "input_centres": (2, n),
+        "output_universe": (3, 2),
+        "output_centres": (3, n),
+        "rules": (3, n, n, n),
+    }
+    if system.family == "gaussian":
+        expected["input_widths"] = (2, n)
+        expected["output_widths"] = (3, n)
+    for name, shape in expected.items():
+        value = getattr(system, name)
+        if value is None:
+            raise ValueError(
+                f"FuzzySystem.{name} is None; the {system.family} family needs shape {shape}"
+            )
+        if tuple(jnp.shape(value)) != shape:
+            raise ValueError(
+                f"FuzzySystem.{name} has shape {tuple(jnp.shape(value))}; expected {shape}"
+            )
+    if n < 2:
+        raise ValueError(f"FuzzySystem has {n} sets per variable; expected at least 2")
+    return n
+
+
+def _safe_ratio(num: jax.Array, den: jax.Array, fallback: jax.Array) -> jax.Array:
+    """num / den, or ``fallback`` where den == 0, with finite gradients (double where)."""
+    ok = den > 0
+    return jnp.where(ok, num / jnp.where(ok, den, 1.0), fallback)
+
+
+# ---------------------------------------------------------------------------------------
+# Fuzzification
+
+
+def membership(
+    family: str, centres: jax.Array, widths: jax.Array | None, x: jax.Array
+) -> jax.Array:
+    """Membership grades of ``x`` in ``n`` fuzzy sets.
+
+    Args:
+        family: ``"triangular"`` or ``"gaussian"``.
+        centres: (..., n) set centres, ascending; leading axes broadcast with ``x``'s.
+        widths: (..., n) Gaussian sigmas; ignored (may be ``None``) for triangles.
+        x: (...,) points, in the variable's units.
+
+    Returns:
+        (..., n) grades in [0, 1]. Triangles peak at c_j with feet at c_{j-1} and c_{j+1};
+        the first set is 1 for x <= c_0 and the last is 1 for x >= c_{n-1} (shoulders, which
+        for centres spanning the universe and clipped inputs are the SPEC's half triangles).
+    """
+    _check_choice("family", family, FAMILIES)
+    centres = jnp.asarray(centres)
+    x = jnp.asarray(x)[..., None]
+    if family == "gaussian":
+        if widths is None:
+            raise ValueError("membership: the gaussian family needs widths; got None")
+        return jnp.exp(-0.5 * jnp.square((x - centres) / widths))
+    n = centres.shape[-1]
+    # Padding by one unit keeps the end sets' (unused) ramps finite, so their gradients are too.
+    prev = jnp.concatenate([centres[..., :1] - 1.0, centres[..., :-1]], axis=-1)
+    nxt = jnp.concatenate([centres[..., 1:], centres[..., -1:] + 1.0], axis=-1)
+    rising = jnp.clip((x - prev) / (centres - prev), 0.0, 1.0)
+    falling = jnp.clip((nxt - x) / (nxt - centres), 0.0, 1.0)
+    index = jnp.arange(n)
+    rising = jnp.where(index == 0, 1.0, rising)
+    falling = jnp.where(index == n - 1, 1.0, falling)
+    return jnp.minimum(rising, falling)
+
+
+def _widths(widths: jax.Array | None, row: int) -> jax.Array | None:
+    return None if widths is None else widths[row]
+
+
+def firing_strengths(system: FuzzySystem, e: jax.Array, ec: jax.Array) -> jax.Array:
+    """Rule activations: t-norm of the clipped inputs' grades.
+
+    Args:
+        system: the fuzzy system.
+        e, ec: broadcastable arrays of the error and its change (clipped to their universes
+            before fuzzification, SPEC [choice]).
+
+    Returns:
+        (..., n, n) activations, indexed [e-set, ec-set].
+    """
+    _check_system(system)
+    e, ec = jnp.broadcast_arrays(jnp.asarray(e, dtype=float), jnp.asarray(ec, dtype=float))
+    universe = system.input_universe
+    e = jnp.clip(e, universe[0, 0], universe[0, 1])
+    ec = jnp.clip(ec, universe[1, 0], universe[1, 1])
+    mu_e = membership(system.family, system.input_centres[0], _widths(system.input_widths, 0), e)
+    mu_ec = membership(system.family, system.input_centres[1], _widths(system.input_widths, 1), ec)
+    if system.tnorm == "min":
+        return jnp.minimum(mu_e[..., :, None], mu_ec[..., None, :])
+    return mu_e[..., :, None] * mu_ec[..., None, :]
+
+
+def _set_strengths(system: FuzzySystem, activations: jax.Array) -> jax.Array:
+    # W[o, j] = max_ab activation_ab * rules[o, a, b, j]; (..., 3, n).
+    weighted = activations[..., None, :, :, None] * system.rules
+    return jnp.max(weighted, axis=(-3, -2))
+
+
+def output_set_strengths(system: FuzzySystem, e: jax.Array, ec: jax.Array) -> jax.Array:
+    """Activation of each output set: W_j = max over rules of (activation * rule weight).
+
+    Returns:
+        (..., 3, n): per output (dkp, dki, dkd), per output set. With one-hot rules this is
+        the usual max over the rules whose consequent is set j.
+    """
+    return _set_strengths(system, firing_strengths(system, e, ec))
+
+
+# ---------------------------------------------------------------------------------------
+# Aggregation and defuzzification
+
+
+def _output_membership(system: FuzzySystem, y: jax.Array) -> jax.Array:
+    """(3, m, n) grades of output points y (3, m) in each output's n sets."""
+    widths = None if system.output_widths is None else system.output_widths[:, None, :]
+    return membership(system.family, system.output_centres[:, None, :], widths, y)
+
+
+def _aggregate(strengths: jax.Array, grades: jax.Array) -> jax.Array:
+    """max_j min(W_j, mu_j(y)): strengths (..., 3, n), grades (3, m, n) -> (..., 3, m).
+
+    Reduced one set at a time so no (..., 3, m, n) array is formed (n is static and small).
+    """
+    n = grades.shape[-1]
+    clipped = (jnp.minimum(strengths[..., :, j, None], grades[:, :, j]) for j in range(n))
+    return functools.reduce(jnp.maximum, clipped)
+
+
+def aggregated_output(system: FuzzySystem, e: jax.Array, ec: jax.Array, y: jax.Array) -> jax.Array:
+    """The aggregated output sets mu(y) = max_j min(W_j, mu_j(y)) sampled at ``y``.
+
+    Args:
+        system: the fuzzy system.
+        e, ec: broadcastable inputs, shape (...).
+        y: (3, m) sample points per output (dkp, dki, dkd).
+
+    Returns:
+        (..., 3, m) aggregated membership.
+    """
+    strengths = output_set_strengths(system, e, ec)
+    return _aggregate(strengths, _output_membership(system, jnp.asarray(y, dtype=float)))
+
+
+def _grid(system: FuzzySystem, m: int) -> jax.Array:
+    """(3, m) evenly spaced points spanning each output universe, ends included."""
+    lo, hi = system.output_universe[:, :1], system.output_universe[:, 1:]
+    return lo + (hi - lo) * jnp.linspace(0.0, 1.0, m)
+
+
+def _midpoint(system: FuzzySystem) -> jax.Array:
+    return jnp.mean(system.output_universe, axis=-1)
+
+
+def _discrete_centroid(system: FuzzySystem, strengths: jax.Array) -> jax.Array:
+    y = _grid(system, system.resolution)
+    mu = _aggregate(strengths, _output_membership(system, y))
+    return _safe_ratio(jnp.sum(mu * y, axis=-1), jnp.sum(mu, axis=-1), _midpoint(system))
+
+
+def _triangular_area_moment(
+    centres: jax.Array, universe: jax.Array, strengths: jax.Array
+) -> tuple[jax.Array, jax.Array]:
+    """Exact ∫mu dy and ∫y mu dy over the universe of the aggregated triangular set.
+
+    Args:
+        centres: (3, n) ascending output centres.
+        universe: (3, 2) output universes.
+        strengths: (..., 3, n) output set activations W.
+
+    Returns:
+        Two (..., 3) arrays: area and first moment.
+
+    On [c_i, c_{i+1}] only sets i and i+1 are non-zero and, with t the local coordinate,
+    mu = max(g_a, g_b), g_a = min(W_i, 1 - t) non-increasing, g_b = min(W_{i+1}, t)
+    non-decreasing. So mu = g_a up to their crossing t* and g_b after it, and its only kinks
+    are min(1 - W_i, t*) <= t* <= max(W_{i+1}, t*): four linear pieces, already in order,
+    integrated exactly. The knots are chosen as the kinks that are really there (not sorted
+    from all candidate kinks, 1 - W_i, W_{i+1}, ...): where two candidates coincide, as
+    1 - W_i = W_{i+1} does whenever two neighbouring grades sum to one, a sort would hand the
+    knot the wrong candidate's derivative. Outside [c_0, c_{n-1}] the shoulders are flat at
+    W_0 and W_{n-1}.
+    """
+    lo, hi = universe[:, 0], universe[:, 1]
+    left, right = centres[:, :-1], centres[:, 1:]  # (3, n-1)
+    h = right - left
+    # The universe cuts interval i at local coordinates t_lo, t_hi. In the paper's layout a
+    # universe end sits exactly on an end centre, where shoulder and interval trade area at
+    # equal rates (the centroid is C1 there). Clip/min/max would split that tie's derivative
+    # unevenly between the two, so each where() picks one side of it (centre inside the
+    # universe) and its one-sided derivative, which is the derivative.
+    raw_lo = (lo[:, None] - left) / h
+    raw_hi = (hi[:, None] - left) / h
+    t_lo = jnp.where(raw_lo <= 0.0, 0.0, jnp.where(raw_lo <= 1.0, raw_lo, 1.0))[..., None]
+    t_hi = jnp.where(raw_hi >= 1.0, 1.0, jnp.where(raw_hi >= 0.0, raw_hi, 0.0))[..., None]
+
+    # min(W, mu_j) = min(min(W, 1), mu_j) since grades are <= 1: the kink algebra needs W <= 1.
+    strengths = jnp.minimum(strengths, 1.0)
+    w_a, w_b = strengths[..., :-1], strengths[..., 1:]  # (..., 3, n-1)
+    # g_b - g_a rises from -W_i to W_{i+1}; it crosses zero on g_b's slope against g_a's
+    # plateau (t* = W_i), on g_a's slope against g_b's plateau (1 - W_{i+1}), or on both
+    # slopes (1/2).
+    crossing = jnp.where(w_a <= w_b, jnp.minimum(w_a, 0.5), 1.0 - jnp.minimum(w_b, 0.5))
+    knots = jnp.stack(
+        [
+            jnp.zeros_like(w_a),
+            jnp.minimum(1.0 - w_a, crossing),
+            crossing,
+            jnp.maximum(w_b, crossing),
+            jnp.ones_like(w_a),
+        ],
+        axis=-1,
+    )
+    knots = jnp.clip(knots, t_lo, t_hi)  # (..., 3, n-1, 5), still ascending
+    f = jnp.maximum(jnp.minimum(w_a[..., None], 1.0 - knots), jnp.minimum(w_b[..., None], knots))
+    a, b = knots[..., :-1], knots[..., 1:]
+    fa, fb = f[..., :-1], f[..., 1:]
+    dt = b - a
+    area_t = jnp.sum(0.5 * dt * (fa + fb), axis=-1)  # ∫ f dt
+    moment_t = jnp.sum(dt / 6.0 * ((2 * a + b) * fa + (a + 2 * b) * fb), axis=-1)  # ∫ t f dt
+    # y = c_i + h t, dy = h dt.
+    area = jnp.sum(h * area_t, axis=-1)
+    moment = jnp.sum(h * (left * area_t + h * moment_t), axis=-1)
+
+    # Flat shoulders below c_0 and above c_{n-1}, where those centres lie inside the universe.
+    first, last = centres[:, 0], centres[:, -1]
+    left_end = jnp.where(first <= hi, first, hi)
+    left_len = jnp.where(left_end >= lo, left_end - lo, 0.0)
+    right_start = jnp.where(last >= lo, last, lo)
+    right_len = jnp.where(right_start <= hi, hi - right_start, 0.0)
+    w_first, w_last = strengths[..., 0], strengths[..., -1]
+    area = area + w_first * left_len + w_last * right_len
+    moment = (
+        moment
+        + w_first * left_len * 0.5 * (lo + left_end)
+        + w_last * right_len * 0.5 * (right_start + hi)
+    )
+    return area, moment
+
+
+def _simpson_weights(m: int) -> np.ndarray:
+    weights = np.ones(m)
+    weights[1:-1:2] = 4.0
+    weights[2:-1:2] = 2.0
+    return weights / 3.0
+
+
+def _exact_centroid(system: FuzzySystem, strengths: jax.Array) -> jax.Array:
+    if system.family == "triangular":
+        area, moment = _triangular_area_moment(
+            system.output_centres, system.output_universe, strengths
+        )
+    else:
+        y = _grid(system, GAUSSIAN_EXACT_POINTS)
+        mu = _aggregate(strengths, _output_membership(system, y))
+        # The grid spacing cancels in the ratio, so unscaled Simpson weights suffice.
+        weights = jnp.asarray(_simpson_weights(GAUSSIAN_EXACT_POINTS), dtype=float)
+        area = jnp.sum(weights * mu, axis=-1)
+        moment = jnp.sum(weights * mu * y, axis=-1)
+    return _safe_ratio(moment, area, _midpoint(system))
+
+
+def _output_set_centroids(system: FuzzySystem) -> jax.Array:
+    """(3, n) centroid of each output set alone, within its universe."""
+    lo = system.output_universe[:, :1]
+    hi = system.output_universe[:, 1:]
+    centres = system.output_centres
+    if system.family == "triangular":
+        n = centres.shape[-1]
+        one_set = jnp.eye(n, dtype=centres.dtype)[:, None, :]  # (n, 1, n): W = e_j
+        area, moment = _triangular_area_moment(centres, system.output_universe, one_set)
+        fallback = jnp.clip(centres, lo, hi)
+        return _safe_ratio(moment.T, area.T, fallback)
+    # Mean of a Gaussian truncated to [lo, hi]: c + sigma (phi(alpha) - phi(beta)) / Z.
+    sigma = system.output_widths
+    alpha, beta = (lo - centres) / sigma, (hi - centres) / sigma
+    mass = ndtr(beta) - ndtr(alpha)
+    density = jnp.exp(-0.5 * alpha**2) - jnp.exp(-0.5 * beta**2)
+    shift = _safe_ratio(density / math.sqrt(2 * math.pi), mass, 0.0)
+    return jnp.where(mass > 0, centres + sigma * shift, jnp.clip(centres, lo, hi))
+
+
+def _centre_of_sets(system: FuzzySystem, activations: jax.Array) -> jax.Array:
+    centroids = _output_set_centroids(system)  # (3, n)
+    rules = system.rules
+    rule_value = _safe_ratio(
+        jnp.sum(rules * centroids[:, None, None, :], axis=-1),
+        jnp.sum(rules, axis=-1),
+        _midpoint(system)[:, None, None],
+    )  # (3, n, n): each rule's consequent as a number
+    num = jnp.sum(activations[..., None, :, :] * rule_value, axis=(-2, -1))
+    den = jnp.sum(activations, axis=(-2, -1))[..., None]
+    return _safe_ratio(num, den, _midpoint(system))
+
+
+def infer(system: FuzzySystem, e: jax.Array, ec: jax.Array) -> jax.Array:
+    """Gain increments (dkp, dki, dkd) for the error ``e`` and its change ``ec``.
+
+    Args:
+        system: the fuzzy system; ``system.defuzz`` picks the defuzzifier:
+
+            - ``"centroid"``: discrete centroid sum(mu(y_k) y_k) / sum(mu(y_k)) over
+              ``system.resolution`` evenly spaced points of each output universe (101 is
+              MATLAB's default and reproduces the paper's Table 5).
+            - ``"exact"``: the continuous centroid ∫y mu dy / ∫mu dy of the aggregated set.
+              Analytic for the triangular family (piecewise-linear integration, no sample
+              grid, cheap: the high-throughput mode); for the Gaussian family a composite
+              Simpson rule on ``GAUSSIAN_EXACT_POINTS`` (2001) points of the universe, which
+              is accurate to about 4e-7 of the universe's width (it is O(h^2) at the kinks
+              that min and max put in the aggregated set), not exact.
+            - ``"centre_of_sets"``: a smooth surrogate for gradients,
+              sum_ab a_ab v_ab / sum_ab a_ab, with a_ab the rule activations and
+              v_ab = sum_j rules[o, a, b, j] centroid_j / sum_j rules[o, a, b, j], where
+              centroid_j is output set j's own centroid within its universe (for a
+              symmetric interior triangle, its centre; for the paper's end half-triangles,
+              a third of the way in). Not the Mamdani centroid, so it does not reproduce
+              Table 5. Smooth almost everywhere with triangles, everywhere with Gaussian
+              sets and the product t-norm.
+
+            Where no set is active (possible far out with Gaussians and the product t-norm)
+            the output is the universe's midpoint, with finite gradients.
+        e, ec: broadcastable arrays, shape (...); clipped to the input universes.
+
+    Returns:
+        (..., 3) increments (dkp, dki, dkd).
+    """
+    activations = firing_strengths(system, e, ec)
+    if system.defuzz == "centre_of_sets":
+        return _centre_of_sets(system, activations)
+    strengths = _set_strengths(system, activations)
+    if system.defuzz == "exact":
+        return _exact_centroid(system, strengths)
+    return _discrete_centroid(system, strengths)
+
+
+# ---------------------------------------------------------------------------------------
+# The paper's system
+
+
+def _parse_table(text: str) -> np.ndarray:
+    index = {label: k for k, label in enumerate(LABELS_7)}
+    return np.array([[index[cell] for cell in row.split()] for row in text.strip().splitlines()])
+
+
+def paper_rule_indices(n_sets: int = 7) -> np.ndarray:
+    """(3, n, n) consequent set index per (output, e-set, ec-set) of the paper's rule base.
+
+    ``n_sets=7``: SPEC §5's tables. ``n_sets=5`` [choice; the paper's 5x5 table is
+    unprinted]: rows and columns NB, NS, ZE, PS, PB = (0, 2, 3, 4, 6) of the 7x7 tables,
+    each 7-level consequent k in {-3..3} mapped to round(2k/3) in {-2..2}.
+    """
+    tables = np.stack([_parse_table(_PAPER_RULES_7[name]) for name in ("dkp", "dki", "dkd")])
+    if n_sets == 7:
+        return tables
+    if n_sets == 5:
+        keep = np.array([0, 2, 3, 4, 6])
+        level = tables[:, keep][:, :, keep] - 3
+        return np.round(2 * level / 3).astype(int) + 2
+    raise ValueError(f"paper_rule_indices n_sets is {n_sets!r}; expected 5 or 7")
+
+
+def paper_system(
+    family: str = "triangular",
+    n_sets: int = 7,
+    tnorm: str = "min",
+    defuzz: str = "centroid",
+    resolution: int = 101,
+) -> FuzzySystem:
+    """The paper's fuzzy gain scheduler, SPEC §5 (Tables 2–5).
+
+    Universes [reconstructed]: e [-0.3, 0.3], ec [-1.5, 1.5], dkp [0, 3],
+    dki [-0.005, 0.005], dkd [-1, 4]. ``n_sets`` centres evenly spaced from each universe's
+    lower to its upper end; one-hot rules from the SPEC's tables (rows e, columns ec).
+
+    Args:
+        family: ``"triangular"`` (the paper's TMF) or ``"gaussian"`` (its "7-valued GMF";
+            the widths are unprinted, so [choice] sigma = spacing / (2 sqrt(2 ln 2)):
+            neighbouring sets cross at grade 0.5, as the triangles do).
+        n_sets: 7 (NB, NM, NS, ZE, PS, PM, PB) or 5 (NB, NS, ZE, PS, PB; the "5-valued TMF",
+            whose table is unprinted: [choice] see :func:`paper_rule_indices`).
+        tnorm, defuzz, resolution: as in :class:`FuzzySystem`.
+
+    The Gaussian and 5-set variants cannot reproduce the paper's Table 5 columns, since
+    the paper prints neither the widths nor the 5x5 table.
+    """
+    if isinstance(n_sets, bool) or n_sets not in (5, 7):
+        raise ValueError(f"paper_system n_sets is {n_sets!r}; expected 5 or 7")
+    _check_choice("paper_system family", family, FAMILIES)
+    n = int(n_sets)
+    input_universe = np.array(_PAPER_INPUT_UNIVERSE)
+    output_universe = np.array(_PAPER_OUTPUT_UNIVERSE)
+    fractions = np.linspace(0.0, 1.0, n)
+
+    def centres_of(universe: np.ndarray) -> np.ndarray:
+        lo, hi = universe[:, :1], universe[:, 1:]
+        return lo + (hi - lo) * fractions
+
+    def widths_of(universe: np.ndarray) -> np.ndarray | None:
+        if family != "gaussian":
+            return None
+        spacing = (universe[:, 1:] - universe[:, :1]) / (n - 1)
+        return np.broadcast_to(spacing / (2 * math.sqrt(2 * math.log(2))), (len(universe), n))
+
+    def as_leaf(value: np.ndarray | None) -> jax.Array | None:
+        return None if value is None else jnp.asarray(value, dtype=float)
+
+    rules = np.eye(n)[paper_rule_indices(n)]  # (3, n, n, n) one-hot
+    return FuzzySystem(
+        input_universe=as_leaf(input_universe),
+        input_centres=as_leaf(centres_of(input_universe)),
+        input_widths=as_leaf(widths_of(input_universe)),
+        output_universe=as_leaf(output_universe),
+        output_centres=as_leaf(centres_of(output_universe)),
+        output_widths=as_leaf(widths_of(output_universe)),
+        rules=as_leaf(rules),
+        family=family,
+        tnorm=tnorm,
+        defuzz=defuzz,
+        resolution=resolution,
+    )
