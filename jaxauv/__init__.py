@@ -31,3 +31,8 @@ from jaxauv.scenario import Scenario as Scenario
 from jaxauv.scenario import build_scenario as build_scenario
 from jaxauv.scenario import paper_scenario as paper_scenario
 from jaxauv.scenario import stack as stack_scenarios
+from jaxauv.scenario_file import dump_config as dump_config
+from jaxauv.scenario_file import load_config as load_config
+from jaxauv.scenario_file import load_scenario as load_scenario
+from jaxauv.scenario_file import save_scenario as save_scenario
+from jaxauv.scenario_file import validate as validate_config

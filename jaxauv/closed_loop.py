@@ -234,10 +234,18 @@ Args:
     checkpoint: rematerialise each sample in reverse-mode differentiation.
 """
 
-simulate_batch = jax.jit(jax.vmap(_simulate, in_axes=(0, None)), static_argnames="checkpoint")
+def _simulate_batch(scenarios: Scenario, checkpoint: bool = False) -> Trajectory:
+    return jax.vmap(functools.partial(_simulate, checkpoint=checkpoint))(scenarios)
+
+
+def _summarize_batch(scenarios: Scenario, checkpoint: bool = False) -> RunSummary:
+    return jax.vmap(functools.partial(_summarize, checkpoint=checkpoint))(scenarios)
+
+
+simulate_batch = jax.jit(_simulate_batch, static_argnames="checkpoint")
 simulate_batch.__doc__ = """Run a batch of scenarios (leaves with a leading axis B, see
 ``jaxauv.scenario.stack``) with one compile; returns a ``Trajectory`` with leading axis B.
 A diverging member is flagged in its own ``status`` and leaves the others untouched."""
 
 summarize = jax.jit(_summarize, static_argnames="checkpoint")
-summarize_batch = jax.jit(jax.vmap(_summarize, in_axes=(0, None)), static_argnames="checkpoint")
+summarize_batch = jax.jit(_summarize_batch, static_argnames="checkpoint")

@@ -1,0 +1,129 @@
+"""The closed loop (SPEC §4–§8): the paper's steady state, batching, jit, divergence."""
+
+import dataclasses
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxauv
+from jaxauv import metrics
+from jaxauv.scenario import paper_scenario, stack
+
+SCENARIOS = Path(__file__).parents[1] / "experiments" / "scenarios"
+
+
+@pytest.fixture(scope="module")
+def ellipse_fuzzy():
+    return jaxauv.simulate(jaxauv.load_scenario(SCENARIOS / "ellipse_fuzzy.toml"))
+
+
+def test_ellipse_steady_state_matches_paper(ellipse_fuzzy):
+    """Paper §4.2: on the ellipse the fuzzy PID (case 2) settles at v ≈ −0.52 m/s,
+    r ≈ 0.033 rad/s, τr ≈ −1007 N m, U = 2.00 m/s. Averaged over the last 20 s."""
+    tr = ellipse_fuzzy
+    assert not bool(tr.status.diverged)
+    late = np.asarray(tr.t) >= 180.0
+    X, tau = np.asarray(tr.state)[late], np.asarray(tr.tau)[late]
+    v, r, tau_r = X[:, 6].mean(), X[:, 9].mean(), tau[:, 2].mean()
+    U = np.sqrt((X[:, 5:8] ** 2).sum(axis=1)).mean()
+    # Tolerances of issue 2: the paper prints two significant digits (and −1007 for τr).
+    assert abs(v - -0.52) <= 0.01, v
+    assert abs(r - 0.033) <= 0.002, r
+    assert abs(tau_r - -1007.0) <= 15.0, tau_r
+    assert abs(U - 2.00) <= 0.01, U
+
+
+def test_trajectory_layout(ellipse_fuzzy):
+    tr = ellipse_fuzzy
+    n = 4000  # 200 s / 0.05 s
+    assert tr.t.shape == (n,) and tr.state.shape == (n, 10) and tr.s.shape == (n,)
+    assert tr.error.shape == (n, 3) and tr.tau.shape == (n, 3) and tr.gains.shape == (n, 3, 3)
+    np.testing.assert_allclose(tr.t[:3], [0.0, 0.05, 0.1], rtol=1e-15)
+    # Sample 0 holds the initial state (SPEC §6) and the PID gains of a fuzzy PID move.
+    np.testing.assert_array_equal(tr.state[0], [64.0, 3.0, 0.0, 0.0, 3 * np.pi / 4, 1.5, 0, 0, 0, 0])
+    assert np.ptp(np.asarray(tr.gains[:, 1, 0])) > 0.1
+
+
+def _eight_scenarios():
+    """Eight scenarios that differ in traced values: gains, initial state, disturbance, model."""
+    base = paper_scenario("ellipse", "fuzzy", duration=30.0)
+    out = []
+    for i in range(8):
+        c = base.controller
+        gains = dataclasses.replace(c.gains, kp=c.gains.kp * (1.0 + 0.05 * i))
+        model = c.model.scaled({k: 1.0 + 0.02 * i for k in c.model.as_dict()})
+        controller = dataclasses.replace(c, gains=gains, model=model)
+        disturbance = dataclasses.replace(
+            base.disturbance, amplitude=jnp.asarray(0.1 + 0.02 * i), window=jnp.array([5.0 + i, 20.0])
+        )
+        x0 = base.initial_state.at[1].add(0.5 * i)
+        out.append(
+            dataclasses.replace(
+                base, controller=controller, disturbance=disturbance, initial_state=x0
+            )
+        )
+    return out
+
+
+def test_vmap_equals_separate_runs():
+    scenarios = _eight_scenarios()
+    batch = jaxauv.simulate_batch(stack(scenarios))
+    for i, scenario in enumerate(scenarios):
+        single = jaxauv.simulate(scenario)
+        for name in ("state", "s", "error", "tau", "gains"):
+            ours, ref = np.asarray(getattr(batch, name)[i]), np.asarray(getattr(single, name))
+            # vmap changes the layout and XLA's vectorisation, so the last bits differ; the
+            # runs agree to 1e-12 relative to each field's scale (issue 2), i.e. the
+            # differences stay at rounding level over the whole run instead of growing.
+            assert np.abs(ours - ref).max() <= 1e-12 * np.abs(ref).max(), name
+
+
+def test_jit_equals_eager():
+    scenario = paper_scenario("tanh", "fuzzy", duration=1.0)
+    compiled = jaxauv.simulate(scenario)
+    with jax.disable_jit():
+        eager = jaxauv.simulate(scenario)
+    for name in ("state", "error", "tau", "gains"):
+        # XLA may fuse/reassociate floating point: agree to rounding, 1e-12 relative.
+        np.testing.assert_allclose(getattr(compiled, name), getattr(eager, name), rtol=1e-12, atol=1e-9)
+
+
+def test_diverging_member_is_flagged_and_others_exact():
+    scenarios = _eight_scenarios()[:3]
+    c = scenarios[1].controller
+    # Negative pitch gains: the pitch loop runs away and |θ| passes the limit.
+    bad_gains = dataclasses.replace(c.gains, kp=c.gains.kp.at[1].set(-5.0), kd=c.gains.kd.at[1].set(-5.0))
+    scenarios[1] = dataclasses.replace(scenarios[1], controller=dataclasses.replace(c, gains=bad_gains))
+    batch = jaxauv.simulate_batch(stack(scenarios))
+    assert list(np.asarray(batch.status.diverged)) == [False, True, False]
+    first_bad = int(batch.status.first_bad[1])
+    assert 0 < first_bad < scenarios[1].n_samples
+    assert np.all(np.isfinite(np.asarray(batch.state)))  # frozen, not NaN
+    assert np.isnan(metrics.mse(batch)[1]) and np.isfinite(np.asarray(metrics.mse(batch))[[0, 2]]).all()
+    for i in (0, 2):
+        alone = jaxauv.simulate(scenarios[i])
+        np.testing.assert_allclose(batch.state[i], alone.state, rtol=1e-12, atol=1e-12)
+
+
+def test_summary_equals_trajectory_metrics():
+    scenario = paper_scenario("ellipse", "bs2", duration=20.0)
+    tr = jaxauv.simulate(scenario)
+    summary = jaxauv.summarize(scenario)
+    # The in-loop sums and the post-hoc means add the same terms in the same order.
+    np.testing.assert_allclose(summary.mse, metrics.mse(tr), rtol=1e-12)
+    np.testing.assert_allclose(summary.mae, metrics.mae(tr), rtol=1e-12)
+    np.testing.assert_allclose(summary.max_error, np.linalg.norm(tr.error, axis=1).max(), rtol=1e-12)
+
+
+def test_program_size_does_not_grow_with_horizon():
+    """One lax.scan: the compiled program for 100 and 10,000 samples is the same size, so
+    compile time is flat in the horizon (measured times are in the benchmark)."""
+    sizes = []
+    for duration in (5.0, 500.0):
+        scenario = paper_scenario("ellipse", "fuzzy", duration=duration)
+        hlo = jaxauv.simulate.lower(scenario).as_text()
+        sizes.append(len(hlo.replace(str(scenario.n_samples), "")))
+    assert abs(sizes[0] - sizes[1]) < 200, sizes
