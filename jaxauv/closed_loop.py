@@ -184,6 +184,28 @@ def _initial_carry(scenario: Scenario) -> LoopCarry:
     )
 
 
+def _scan(scenario: Scenario, record: bool, checkpoint: bool, observer):
+    """The one ``lax.scan`` over control samples behind ``rollout`` and ``observe``.
+
+    Returns ``(final carry, final observer state or None, per-sample records or None)``.
+    """
+
+    def body(state, inputs):
+        carry, observed = state
+        carry, rec = _sample_step(scenario, carry, inputs)
+        if observer is not None:
+            observed = observer.update(observed, inputs[0], rec, carry)
+        return (carry, observed), (rec if record else None)
+
+    if checkpoint:
+        body = jax.checkpoint(body)
+    ks = jnp.arange(scenario.n_samples, dtype=jnp.int32)
+    held = scenario.disturbance.sequence(scenario.n_samples, scenario.control_period)
+    start = (_initial_carry(scenario), None if observer is None else observer.init(scenario))
+    (carry, observed), records = jax.lax.scan(body, start, (ks, held))
+    return carry, observed, records
+
+
 def rollout(scenario: Scenario, *, record: bool = True, checkpoint: bool = False):
     """Run the closed loop: ``(final carry, per-sample records or None)``.
 
@@ -191,16 +213,22 @@ def rollout(scenario: Scenario, *, record: bool = True, checkpoint: bool = False
     ``checkpoint=True`` rematerialises each sample in the backward pass (``jax.checkpoint``),
     trading compute for the memory of reverse-mode gradients over long horizons.
     """
+    carry, _, records = _scan(scenario, record, checkpoint, None)
+    return carry, records
 
-    def body(carry, inputs):
-        carry, rec = _sample_step(scenario, carry, inputs)
-        return carry, (rec if record else None)
 
-    if checkpoint:
-        body = jax.checkpoint(body)
-    ks = jnp.arange(scenario.n_samples, dtype=jnp.int32)
-    held = scenario.disturbance.sequence(scenario.n_samples, scenario.control_period)
-    return jax.lax.scan(body, _initial_carry(scenario), (ks, held))
+def observe(scenario: Scenario, observer, *, checkpoint: bool = False):
+    """Run the closed loop without recording it, folding each sample into ``observer``.
+
+    ``observer`` has ``init(scenario) -> state`` and ``update(state, k, record, carry) ->
+    state``, called after sample k with its ``SampleRecord`` (state at kT, error, τ, gains)
+    and the ``LoopCarry`` after the step (``carry.diverged`` included). This is how
+    statistics beyond ``RunSummary`` (a settling time, a downsampled error norm) are kept in
+    the loop without storing the trajectory. Returns ``(final carry, final observer state)``;
+    ``summary_of(scenario, carry)`` turns the carry into the ``RunSummary``.
+    """
+    carry, observed, _ = _scan(scenario, False, checkpoint, observer)
+    return carry, observed
 
 
 def _status(carry: LoopCarry) -> Status:
@@ -212,8 +240,8 @@ def _simulate(scenario: Scenario, checkpoint: bool = False) -> Trajectory:
     return Trajectory(rec.t, rec.state, rec.s, rec.error, rec.tau, rec.gains, _status(carry))
 
 
-def _summarize(scenario: Scenario, checkpoint: bool = False) -> RunSummary:
-    carry, _ = rollout(scenario, record=False, checkpoint=checkpoint)
+def summary_of(scenario: Scenario, carry: LoopCarry) -> RunSummary:
+    """The ``RunSummary`` of a run from its final carry (sums over ``scenario.n_samples``)."""
     n = scenario.n_samples
     nan_if_bad = lambda x: jnp.where(carry.diverged, jnp.nan, x)  # noqa: E731
     s = carry.sums
@@ -224,6 +252,11 @@ def _summarize(scenario: Scenario, checkpoint: bool = False) -> RunSummary:
         control_effort=nan_if_bad(s[3] / n),
         status=_status(carry),
     )
+
+
+def _summarize(scenario: Scenario, checkpoint: bool = False) -> RunSummary:
+    carry, _ = rollout(scenario, record=False, checkpoint=checkpoint)
+    return summary_of(scenario, carry)
 
 
 simulate = jax.jit(_simulate, static_argnames="checkpoint")

@@ -80,3 +80,51 @@ EXAMPLE1_COEFFICIENTS = (0.02, 0.05, 0.05, 0.02, 0.2)
 EXAMPLE1_WINDOW = (160.0, 350.0)
 EXAMPLE2_COEFFICIENTS = (-0.5, 0.02, 0.02, -0.15, -0.15)
 EXAMPLE2_WINDOW = (70.0, 140.0)
+
+
+@pytree_dataclass
+class GaussMarkovCurrent:
+    """First-order Gauss–Markov ocean-current load, sampled exactly at the control instants.
+
+    Per axis j of (u, v, w, q, r) the load x_j [N or N m] is an Ornstein–Uhlenbeck process with
+    time constant τ_j [s] and stationary standard deviation σ_j (``intensity``). Its exact
+    discretisation over one control period T is
+
+        x_{k+1} = e^{−T/τ} x_k + σ √(1 − e^{−2T/τ}) ξ_k,   ξ_k ~ N(0, 1),
+
+    started from the stationary law x_0 ~ N(0, σ²); ``sequence`` draws x_0 … x_{n−1} from
+    ``key`` and ``force`` holds x_k over [kT, (k+1)T) (zero-order hold, like τ).
+
+    ``time_constant`` (5,) τ > 0 [s]; ``intensity`` (5,) σ ≥ 0 [N, N, N, N m, N m];
+    ``key`` raw PRNG key data (``jax.random.key_data``, uint32), so a batch of currents is a
+    stack of keys. The key is an integer leaf: differentiate with respect to other fields.
+    """
+
+    time_constant: jax.Array
+    intensity: jax.Array
+    key: jax.Array
+
+    def sequence(self, n_samples: int, T: jax.Array) -> jax.Array:
+        """x_k for k = 0 … n−1, shape (n, 5)."""
+        dtype = jnp.result_type(self.intensity, float)
+        key = jax.random.wrap_key_data(self.key)
+        start_key, noise_key = jax.random.split(key)
+        decay = jnp.exp(-T / self.time_constant)
+        drive = self.intensity * jnp.sqrt(-jnp.expm1(-2.0 * T / self.time_constant))
+        x0 = self.intensity * jax.random.normal(start_key, (5,), dtype)
+        xi = jax.random.normal(noise_key, (n_samples - 1, 5), dtype)
+        # x_k = a x_{k-1} + b_k is a composition of affine maps: an associative scan computes
+        # it in O(log n) depth instead of an n-step sequential loop.
+        a = jnp.broadcast_to(decay, (n_samples, 5))
+        b = jnp.concatenate([x0[None], drive * xi], axis=0)
+
+        def compose(earlier, later):
+            a1, b1 = earlier
+            a2, b2 = later
+            return a1 * a2, a2 * b1 + b2
+
+        _, x = jax.lax.associative_scan(compose, (a, b))
+        return x
+
+    def force(self, t: jax.Array, plant: PlantParams, held=None) -> jax.Array:
+        return held
