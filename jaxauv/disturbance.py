@@ -107,24 +107,18 @@ class GaussMarkovCurrent:
     def sequence(self, n_samples: int, T: jax.Array) -> jax.Array:
         """x_k for k = 0 … n−1, shape (n, 5)."""
         dtype = jnp.result_type(self.intensity, float)
-        key = jax.random.wrap_key_data(self.key)
-        start_key, noise_key = jax.random.split(key)
         decay = jnp.exp(-T / self.time_constant)
         drive = self.intensity * jnp.sqrt(-jnp.expm1(-2.0 * T / self.time_constant))
-        x0 = self.intensity * jax.random.normal(start_key, (5,), dtype)
-        xi = jax.random.normal(noise_key, (n_samples - 1, 5), dtype)
-        # x_k = a x_{k-1} + b_k is a composition of affine maps: an associative scan computes
-        # it in O(log n) depth instead of an n-step sequential loop.
-        a = jnp.broadcast_to(decay, (n_samples, 5))
-        b = jnp.concatenate([x0[None], drive * xi], axis=0)
+        # One PRNG call for x_0's and every ξ_k's normal numbers.
+        z = jax.random.normal(jax.random.wrap_key_data(self.key), (n_samples, 5), dtype)
+        x0, xi = self.intensity * z[0], z[1:]
 
-        def compose(earlier, later):
-            a1, b1 = earlier
-            a2, b2 = later
-            return a1 * a2, a2 * b1 + b2
+        def step(x, xi_k):
+            x_next = decay * x + drive * xi_k
+            return x_next, x_next
 
-        _, x = jax.lax.associative_scan(compose, (a, b))
-        return x
+        _, rest = jax.lax.scan(step, x0, xi)
+        return jnp.concatenate([x0[None], rest], axis=0)
 
     def force(self, t: jax.Array, plant: PlantParams, held=None) -> jax.Array:
         return held

@@ -381,10 +381,17 @@ def validate(config: dict, source: str = "<scenario>") -> dict:
     config = _to_plain(config)
     if not isinstance(config, dict):
         raise ValueError(f"{source}: the configuration is {_show(config)}; expected a table")
+    # A Monte Carlo study's [montecarlo] table is checked by its own module and kept as given
+    # (normalised); it does not change the scenario that build_scenario makes.
+    montecarlo = config.pop("montecarlo", None)
     _check_structure(checks, config)
     checks.raise_if_any(source)  # merging needs the tables to be tables
     out = _check_values(checks, merge_defaults(config))
     checks.raise_if_any(source)
+    if montecarlo is not None:
+        from jaxauv.uncertainty import validate_montecarlo
+
+        out["montecarlo"] = validate_montecarlo(montecarlo, source)
     return out
 
 

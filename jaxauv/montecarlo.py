@@ -1,0 +1,1012 @@
+"""Monte Carlo at scale: many uncertain realisations of one scenario, chunked and sharded.
+
+:func:`montecarlo` runs n realisations of a base ``Scenario`` under an
+``uncertainty.UncertaintySpec``. Realisation i is drawn from ``fold_in(key, i)`` *inside* the
+compiled program, so no batch of scenarios is ever held in memory and the numbers do not
+depend on how the n realisations are cut into chunks. Each chunk is one call of one compiled
+program: the last chunk is padded to the chunk size (the padding realisations are computed and
+dropped), so the shapes never change and the program compiles once.
+
+Per realisation the loop keeps its statistics in the carry (``closed_loop.observe``), not a
+stored trajectory: MSE, MAE, max ‖ε‖, control effort (as ``RunSummary``), the settling time
+and, on request, ‖ε‖ and/or the state every ``downsample``-th sample.
+
+**Settling time** [s]: with threshold δ (default 1 m) and k* the last sample with ‖ε‖ > δ,
+settling time = (k* + 1)·T, the time from which ‖ε‖ stays within δ to the end of the run;
+0 when ‖ε‖ never exceeds δ. A run still outside the band at its last sample gets the
+duration and ``settled = False`` (censored: it had not settled within the horizon).
+Diverged runs have NaN in every metric and are counted, never averaged.
+
+**Sharding.** The batch axis of each chunk is split over ``devices`` (default all of
+``jax.devices()``) with ``jax.shard_map`` over a one-axis ``Mesh``; each device runs the same
+vmapped loop on its slice, so sharded and unsharded results agree. The chunk size is rounded
+to a multiple of the device count. Under several hosts, call ``jax.distributed.initialize()``
+in every process first (that is the user's call), then call :func:`montecarlo` with the same
+arguments in every process (SPMD): ``jax.devices()`` then spans all hosts, the chunk's index
+array is assembled from each process's shards (``jax.make_array_from_callback``), and results
+are gathered to every process (``multihost_utils.process_allgather``).
+
+The command ``jaxauv montecarlo SCENARIO.toml --n 4096 --out DIR`` (see :func:`register`)
+writes ``metrics.npz``, ``summary.json`` and plots.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import copy
+import dataclasses
+import functools
+import json
+import math
+import pathlib
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding
+from jax.sharding import PartitionSpec as P
+
+from jaxauv import uncertainty as unc
+from jaxauv.closed_loop import Status, observe, summary_of
+from jaxauv.metrics import safe_norm
+from jaxauv.scenario import Scenario
+
+METRICS = ("mse", "mae", "max_error", "settling_time", "control_effort")
+METRIC_UNITS = {
+    "mse": "m^2",
+    "mae": "m",
+    "max_error": "m",
+    "settling_time": "s",
+    "control_effort": "N^2",
+}
+TRAJECTORY_FIELDS = ("error_norm", "state")
+PERCENTILES = (5, 50, 95)
+
+DEFAULT_MEMORY_BUDGET = 1 << 30  # bytes per chunk
+DEFAULT_MAX_CHUNK = 1024  # realisations; keeps the progress bar moving on long studies
+DEFAULT_TRAJECTORY_POINTS = 500  # downsampled samples kept when ``downsample`` is not given
+# Working memory of one realisation's loop body, independent of the horizon: the fuzzy
+# scheduler's sampled output sets (3 channels x 3 outputs x 101 points x up to 49 rules) and
+# RK4 stages dominate. Measured from XLA's memory analysis of the paper's fuzzy PID
+# (~0.2 MB/realisation), with a margin.
+WORKING_BYTES_PER_REALISATION = 512 * 1024
+BATCH_AXIS = "batch"
+
+
+# --------------------------------------------------------------------------------------------
+# In-loop statistics
+
+
+@dataclasses.dataclass(frozen=True)
+class _LoopStatistics:
+    """``closed_loop.observe`` observer: last sample outside the settling band, and optional
+    downsampled ‖ε‖ (m,) and state (m, 10) buffers written in place every ``downsample``-th
+    sample."""
+
+    threshold: jax.Array
+    downsample: int
+    n_kept: int
+    fields: tuple[str, ...]
+
+    def init(self, scenario: Scenario):
+        dtype = jnp.result_type(float)
+        buffers = {
+            "error_norm": jnp.zeros(self.n_kept, dtype),
+            "state": jnp.zeros((self.n_kept, 10), dtype),
+        }
+        return jnp.asarray(-1, jnp.int32), {f: buffers[f] for f in self.fields}
+
+    def update(self, observed, k, record, carry):
+        last_outside, buffers = observed
+        norm = safe_norm(record.error)
+        last_outside = jnp.where(norm > self.threshold, k, last_outside)
+        if buffers:
+            keep = (k % self.downsample) == 0
+            j = k // self.downsample
+            values = {"error_norm": norm, "state": record.state}
+            buffers = {
+                f: jax.lax.dynamic_update_index_in_dim(
+                    b,
+                    jnp.where(keep, values[f], jax.lax.dynamic_index_in_dim(b, j, 0, False)),
+                    j,
+                    0,
+                )
+                for f, b in buffers.items()
+            }
+        return last_outside, buffers
+
+
+def _run_one(scenario: Scenario, threshold: jax.Array, downsample: int, fields) -> dict:
+    """Per-realisation outputs of one run (traceable, unbatched)."""
+    n = scenario.n_samples
+    stats = _LoopStatistics(threshold, downsample, -(-n // downsample), tuple(fields))
+    carry, (last_outside, buffers) = observe(scenario, stats)
+    summary = summary_of(scenario, carry)
+    diverged = carry.diverged
+    T = scenario.control_period
+    settling = jnp.where(diverged, jnp.nan, (last_outside + 1).astype(T.dtype) * T)
+    out = {
+        "mse": summary.mse,
+        "mae": summary.mae,
+        "max_error": summary.max_error,
+        "settling_time": settling,
+        "control_effort": summary.control_effort,
+        "settled": ~diverged & (last_outside < n - 1),
+        "diverged": diverged,
+        "first_bad": carry.first_bad,
+    }
+    # Samples from first_bad on hold a frozen state, not a trajectory.
+    sample = jnp.arange(stats.n_kept) * downsample
+    invalid = diverged & (sample >= carry.first_bad)
+    for f, b in buffers.items():
+        mask = invalid if b.ndim == 1 else invalid[:, None]
+        out[f] = jnp.where(mask, jnp.nan, b)
+    return out
+
+
+def _sampled_chunk(base, spec, key_data, indices, threshold, *, downsample, fields):
+    """Realisations ``indices`` of ``base`` under ``spec``, drawn and run in one program."""
+    key = jax.random.wrap_key_data(key_data)
+
+    def one(i):
+        scenario, draws = unc.realise(base, spec, unc.realisation_key(key, i))
+        return _run_one(scenario, threshold, downsample, fields) | {"draws": draws}
+
+    return jax.vmap(one)(indices)
+
+
+def _given_chunk(batch, threshold, *, downsample, fields):
+    """The members of an explicit batch of scenarios."""
+    return jax.vmap(lambda s: _run_one(s, threshold, downsample, fields))(batch)
+
+
+# --------------------------------------------------------------------------------------------
+# Devices, compilation, chunk size
+
+
+def _mesh(devices: Sequence | None) -> Mesh:
+    devices = list(jax.devices() if devices is None else devices)
+    return Mesh(np.array(devices), (BATCH_AXIS,))
+
+
+@functools.lru_cache(maxsize=16)
+def _program(kind: str, mesh: Mesh, downsample: int, fields: tuple[str, ...]):
+    """The jitted, shard-mapped chunk program (one per kind, mesh and static options)."""
+    batch, replicated = P(BATCH_AXIS), P()
+    if kind == "sampled":
+        body = functools.partial(_sampled_chunk, downsample=downsample, fields=fields)
+        in_specs = (replicated, replicated, replicated, batch, replicated)
+    else:
+        body = functools.partial(_given_chunk, downsample=downsample, fields=fields)
+        in_specs = (batch, replicated)
+    # check_vma=False: the loop is library code written for one realisation; its initial carry
+    # is device-invariant while the scanned one varies per device, which the check refuses.
+    # Nothing here communicates across devices, so there is nothing for the check to protect.
+    sharded = jax.shard_map(body, mesh=mesh, in_specs=in_specs, out_specs=batch, check_vma=False)
+    return jax.jit(sharded)
+
+
+_COMPILED: collections.OrderedDict = collections.OrderedDict()
+_COMPILED_MAX = 16
+
+
+def _compiled(program, args) -> tuple[Any, float]:
+    """``program`` compiled for ``args``' shapes, from a small in-process cache; and the
+    seconds spent compiling (0 on a hit)."""
+    leaves, tree = jax.tree_util.tree_flatten(args)
+    signature = (id(program), tree, tuple((x.shape, x.dtype, x.sharding) for x in leaves))
+    if signature in _COMPILED:
+        _COMPILED.move_to_end(signature)
+        return _COMPILED[signature][1], 0.0
+    start = time.perf_counter()
+    compiled = program.lower(*args).compile()
+    elapsed = time.perf_counter() - start
+    # Keep the program alive with its executable: the signature holds its id.
+    _COMPILED[signature] = (program, compiled)
+    while len(_COMPILED) > _COMPILED_MAX:
+        _COMPILED.popitem(last=False)
+    return compiled, elapsed
+
+
+def bytes_per_realisation(
+    base: Scenario,
+    uncertainty: unc.UncertaintySpec | None = None,
+    *,
+    downsample: int = 1,
+    fields: Sequence[str] = (),
+) -> int:
+    """Estimated device memory [bytes] one realisation of a chunk needs.
+
+    The disturbance sequence carried through the scan (e.g. a Gauss–Markov current, n×5), the
+    downsampled buffers (twice: carry and output) and ``WORKING_BYTES_PER_REALISATION``.
+    """
+    n = base.n_samples
+    scenario = base
+    if uncertainty is not None:
+        scenario = jax.eval_shape(lambda: unc.realise(base, uncertainty, jax.random.key(0))[0])
+    sequence = jax.eval_shape(lambda s: s.disturbance.sequence(n, s.control_period), scenario)
+    seq_bytes = sum(
+        math.prod(x.shape) * x.dtype.itemsize for x in jax.tree_util.tree_leaves(sequence)
+    )
+    width = {"error_norm": 1, "state": 10}
+    buffer_bytes = 2 * 8 * (-(-n // downsample)) * sum(width[f] for f in fields)
+    return int(WORKING_BYTES_PER_REALISATION + seq_bytes + buffer_bytes)
+
+
+def choose_chunk_size(
+    n: int,
+    per_realisation_bytes: int,
+    *,
+    n_devices: int = 1,
+    memory_budget_bytes: int = DEFAULT_MEMORY_BUDGET,
+    max_chunk: int = DEFAULT_MAX_CHUNK,
+) -> int:
+    """Realisations per chunk: as many as the budget holds, at most ``max_chunk`` and no more
+    than n needs, as a multiple of ``n_devices`` (at least one per device)."""
+    fits = max(1, memory_budget_bytes // max(1, per_realisation_bytes))
+    size = min(fits, max_chunk, _round_up(n, n_devices))
+    return max(n_devices, (size // n_devices) * n_devices)
+
+
+def _round_up(x: int, multiple: int) -> int:
+    return -(-x // multiple) * multiple
+
+
+def _trajectory_fields(trajectories) -> tuple[str, ...]:
+    if trajectories is True:
+        return ("error_norm",)
+    if not trajectories:
+        return ()
+    names = (trajectories,) if isinstance(trajectories, str) else tuple(trajectories)
+    unknown = [f for f in names if f not in TRAJECTORY_FIELDS]
+    if unknown:
+        raise ValueError(
+            f"trajectories names {unknown!r}; expected True, False or some of {TRAJECTORY_FIELDS}"
+        )
+    return tuple(f for f in TRAJECTORY_FIELDS if f in names)
+
+
+# --------------------------------------------------------------------------------------------
+# Result
+
+
+@dataclasses.dataclass(frozen=True)
+class MonteCarloResult:
+    """Per-realisation results of a Monte Carlo run (NumPy arrays, leading axis n).
+
+    ``mse`` [m²], ``mae`` [m], ``max_error`` [m], ``settling_time`` [s], ``control_effort``
+    [mean ‖τ‖², N² + (N m)²]: NaN where the realisation diverged. ``settled`` (n,) bool (see
+    the module's definition of settling time). ``status``: ``diverged`` (n,), ``first_bad``
+    (n,) (−1 when ok). ``draws``: the realised random values by name (``amplitude``,
+    ``omega``, ``phase``, ``onset``, ``duration``, ``scale``, ``model_factors`` (n, 12),
+    ``initial_offset`` (n, 10)), for the models that were on. ``t`` (m,) [s] the times of the
+    downsampled samples, ``error_norm`` (n, m) [m] and ``state`` (n, m, 10) when requested
+    (NaN from a diverged run's first bad sample on), else ``None``.
+    """
+
+    mse: np.ndarray
+    mae: np.ndarray
+    max_error: np.ndarray
+    settling_time: np.ndarray
+    control_effort: np.ndarray
+    settled: np.ndarray
+    status: Status
+    draws: dict[str, np.ndarray]
+    t: np.ndarray | None
+    error_norm: np.ndarray | None
+    state: np.ndarray | None
+    duration: float
+    settle_threshold: float
+    chunk_size: int
+    n_chunks: int
+    n_devices: int
+    shard_shapes: tuple
+    compile_time: float
+    run_time: float
+
+    @property
+    def n(self) -> int:
+        return int(self.mse.shape[0])
+
+    @property
+    def ok(self) -> np.ndarray:
+        return ~np.asarray(self.status.diverged)
+
+    @property
+    def failures(self) -> int:
+        return int(np.sum(self.status.diverged))
+
+    @property
+    def failure_rate(self) -> float:
+        return self.failures / self.n if self.n else 0.0
+
+    def metrics(self) -> dict[str, np.ndarray]:
+        return {m: getattr(self, m) for m in METRICS}
+
+    def statistics(self) -> dict:
+        """Mean, std (ddof 1), percentiles 5/50/95 of each metric over the successful
+        realisations only; failure count and rate; count of not-settled ones."""
+        ok = self.ok
+        out: dict[str, Any] = {
+            "n": self.n,
+            "successful": int(ok.sum()),
+            "failures": {"count": self.failures, "rate": self.failure_rate},
+            "not_settled": int(np.sum(ok & ~self.settled)),
+            "metrics": {},
+        }
+        for name in METRICS:
+            values = np.asarray(getattr(self, name))[ok]
+            out["metrics"][name] = _describe(values) | {"unit": METRIC_UNITS[name]}
+        return out
+
+
+def _describe(values: np.ndarray) -> dict:
+    if values.size == 0:
+        nan = float("nan")
+        return {"mean": nan, "std": nan, **{f"p{p}": nan for p in PERCENTILES}}
+    pct = np.percentile(values, PERCENTILES)
+    return {
+        "mean": float(np.mean(values)),
+        "std": float(np.std(values, ddof=1)) if values.size > 1 else 0.0,
+        **{f"p{p}": float(v) for p, v in zip(PERCENTILES, pct, strict=True)},
+    }
+
+
+# --------------------------------------------------------------------------------------------
+# Running
+
+
+def _to_host(tree):
+    if jax.process_count() > 1:
+        from jax.experimental import multihost_utils
+
+        return multihost_utils.process_allgather(tree, tiled=True)
+    return jax.device_get(tree)
+
+
+def _replicated(tree, mesh: Mesh):
+    sharding = NamedSharding(mesh, P())
+    return jax.tree_util.tree_map(lambda x: jax.device_put(jnp.asarray(x), sharding), tree)
+
+
+def _batch_sharded(host_array: np.ndarray, mesh: Mesh):
+    """A global array of ``host_array`` split along axis 0; works with several processes."""
+    sharding = NamedSharding(mesh, P(BATCH_AXIS))
+    return jax.make_array_from_callback(host_array.shape, sharding, lambda idx: host_array[idx])
+
+
+def _execute(
+    n: int,
+    chunk_size: int,
+    chunk_args: Callable[[int], tuple],
+    program,
+    mesh: Mesh,
+    progress: Callable[[int, int], None] | None,
+) -> tuple[dict, dict]:
+    """Run ``ceil(n / chunk_size)`` chunks, one compile; concatenate and drop the padding.
+
+    The next chunk is dispatched before the previous one is brought to the host, so the
+    devices stay busy while the host copies.
+    """
+    n_chunks = -(-n // chunk_size)
+    if progress is not None:
+        progress(0, n)
+    compiled, compile_time = _compiled(program, chunk_args(0))
+    if progress is not None:
+        progress(0, n)  # compiled: the clock of the rate starts here
+    start = time.perf_counter()
+    pieces, layout = [], {}
+    pending = compiled(*chunk_args(0))
+    for c in range(n_chunks):
+        following = compiled(*chunk_args(c + 1)) if c + 1 < n_chunks else None
+        if c == 0:
+            layout = {
+                "n_devices": mesh.devices.size,
+                "shard_shapes": tuple(s.data.shape for s in pending["mse"].addressable_shards),
+            }
+        pieces.append(_to_host(pending))
+        pending = following
+        if progress is not None:
+            progress(min((c + 1) * chunk_size, n), n)
+    run_time = time.perf_counter() - start
+    host = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs)[:n], *pieces)
+    info = layout | {"n_chunks": n_chunks, "compile_time": compile_time, "run_time": run_time}
+    return host, info
+
+
+def _result(
+    host: dict, info: dict, scenario: Scenario, threshold: float, downsample: int, chunk_size: int
+) -> MonteCarloResult:
+    n_samples = scenario.n_samples
+    T = float(scenario.control_period)
+    has_traj = any(f in host for f in TRAJECTORY_FIELDS)
+    return MonteCarloResult(
+        mse=host["mse"],
+        mae=host["mae"],
+        max_error=host["max_error"],
+        settling_time=host["settling_time"],
+        control_effort=host["control_effort"],
+        settled=host["settled"],
+        status=Status(diverged=host["diverged"], first_bad=host["first_bad"]),
+        draws=dict(host.get("draws", {})),
+        t=np.arange(0, n_samples, downsample) * T if has_traj else None,
+        error_norm=host.get("error_norm"),
+        state=host.get("state"),
+        duration=n_samples * T,
+        settle_threshold=threshold,
+        chunk_size=chunk_size,
+        n_chunks=info["n_chunks"],
+        n_devices=info["n_devices"],
+        shard_shapes=info["shard_shapes"],
+        compile_time=info["compile_time"],
+        run_time=info["run_time"],
+    )
+
+
+def _options(scenario, n, trajectories, downsample, devices):
+    if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or n < 1:
+        raise ValueError(f"n is {n!r}; expected a positive integer (realisations)")
+    fields = _trajectory_fields(trajectories)
+    if downsample is None:
+        downsample = max(1, -(-scenario.n_samples // DEFAULT_TRAJECTORY_POINTS))
+    if not isinstance(downsample, (int, np.integer)) or downsample < 1:
+        raise ValueError(f"downsample is {downsample!r}; expected a positive integer")
+    return fields, int(downsample), _mesh(devices)
+
+
+def _checked_chunk(chunk_size, n, n_devices, estimate, memory_budget_bytes):
+    if chunk_size is None:
+        return choose_chunk_size(
+            n, estimate(), n_devices=n_devices, memory_budget_bytes=memory_budget_bytes
+        )
+    if not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1:
+        raise ValueError(f"chunk_size is {chunk_size!r}; expected a positive integer")
+    return _round_up(int(chunk_size), n_devices)
+
+
+def montecarlo(
+    scenario: Scenario,
+    n: int,
+    key: jax.Array | int,
+    *,
+    uncertainty: unc.UncertaintySpec | None = None,
+    chunk_size: int | None = None,
+    memory_budget_bytes: int = DEFAULT_MEMORY_BUDGET,
+    trajectories: bool | str | Sequence[str] = False,
+    downsample: int | None = None,
+    settle_threshold: float = unc.DEFAULT_SETTLE_THRESHOLD,
+    devices: Sequence | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> MonteCarloResult:
+    """Run n uncertain realisations of ``scenario`` in chunks; realisation i from
+    ``fold_in(key, i)``.
+
+    Args:
+        scenario: the base (unbatched) ``Scenario``.
+        n: number of realisations.
+        key: a PRNG key (typed or raw) or an int seed.
+        uncertainty: what is random; ``None`` = ``uncertainty.default_uncertainty(scenario)``
+            (paper disturbance amplitude/phase/scale if it has one, ±10 % model error,
+            initial position/heading/surge spread; ``uncertainty.DEFAULT_TABLE``);
+            ``UncertaintySpec()`` for none.
+        chunk_size: realisations per compiled call (rounded up to a multiple of the device
+            count); default from ``memory_budget_bytes`` and the horizon
+            (:func:`bytes_per_realisation`, :func:`choose_chunk_size`).
+        memory_budget_bytes: device memory one chunk may use.
+        trajectories: ``True`` or ``"error_norm"`` keeps ‖ε‖ every ``downsample``-th sample,
+            ``"state"`` the state, or a sequence of both; ``False`` keeps none.
+        downsample: keep every k-th sample; default so that about 500 are kept.
+        settle_threshold: δ [m] of the settling time.
+        devices: the devices to shard each chunk over (default all).
+        progress: called ``progress(0, n)`` before and after compiling, then
+            ``progress(done, n)`` after each chunk.
+
+    Returns:
+        A ``MonteCarloResult``; identical (to rounding, ≤ 1e-12 relative) whatever
+        ``chunk_size`` and ``devices``, and the same for the same key.
+    """
+    spec = unc.default_uncertainty(scenario) if uncertainty is None else uncertainty
+    unc.check_applicable(scenario, spec)
+    fields, downsample, mesh = _options(scenario, n, trajectories, downsample, devices)
+    n_devices = mesh.devices.size
+    size = _checked_chunk(
+        chunk_size,
+        n,
+        n_devices,
+        lambda: bytes_per_realisation(scenario, spec, downsample=downsample, fields=fields),
+        memory_budget_bytes,
+    )
+    key_data = jax.random.key_data(unc.as_key(key))
+    fixed = _replicated((scenario, spec, key_data), mesh)
+    threshold = _replicated(jnp.asarray(settle_threshold, dtype=jnp.result_type(float)), mesh)
+
+    def chunk_args(c: int):
+        indices = np.arange(c * size, (c + 1) * size, dtype=np.uint32)
+        return (*fixed, _batch_sharded(indices, mesh), threshold)
+
+    program = _program("sampled", mesh, downsample, fields)
+    host, info = _execute(n, size, chunk_args, program, mesh, progress)
+    return _result(host, info, scenario, float(settle_threshold), downsample, size)
+
+
+def run_batch(
+    batch: Scenario,
+    *,
+    chunk_size: int | None = None,
+    memory_budget_bytes: int = DEFAULT_MEMORY_BUDGET,
+    trajectories: bool | str | Sequence[str] = False,
+    downsample: int | None = None,
+    settle_threshold: float = unc.DEFAULT_SETTLE_THRESHOLD,
+    devices: Sequence | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> MonteCarloResult:
+    """Run an explicit batch of scenarios (``scenario.stack``, leading axis B) with the same
+    chunking, sharding and in-loop statistics as :func:`montecarlo` (``draws`` is empty).
+
+    The last chunk is padded with copies of the last member. Arguments as :func:`montecarlo`.
+    """
+    leaves = jax.tree_util.tree_leaves(batch)
+    n = int(np.shape(leaves[0])[0])
+    first = jax.tree_util.tree_map(lambda x: x[0], batch)
+    fields, downsample, mesh = _options(first, n, trajectories, downsample, devices)
+    n_devices = mesh.devices.size
+    size = _checked_chunk(
+        chunk_size,
+        n,
+        n_devices,
+        lambda: bytes_per_realisation(first, downsample=downsample, fields=fields),
+        memory_budget_bytes,
+    )
+    host_batch = jax.tree_util.tree_map(np.asarray, batch)
+    threshold = _replicated(jnp.asarray(settle_threshold, dtype=jnp.result_type(float)), mesh)
+
+    def chunk_args(c: int):
+        rows = np.minimum(np.arange(c * size, (c + 1) * size), n - 1)
+        members = jax.tree_util.tree_map(lambda x: _batch_sharded(x[rows], mesh), host_batch)
+        return members, threshold
+
+    program = _program("given", mesh, downsample, fields)
+    host, info = _execute(n, size, chunk_args, program, mesh, progress)
+    return _result(host, info, first, float(settle_threshold), downsample, size)
+
+
+# --------------------------------------------------------------------------------------------
+# Figures (Agg canvas, no pyplot: importing this needs no display)
+
+
+def _figure(width: float, height: float):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _failure_note(result: MonteCarloResult) -> str:
+    return f"{result.failures}/{result.n} diverged"
+
+
+def envelope_figure(results: Mapping[str, MonteCarloResult]):
+    """Median and 5–95 % band of ‖ε‖ [m] against t over the successful realisations, one
+    colour per entry of ``results`` (label → result with ``error_norm``)."""
+    fig = _figure(8.0, 4.5)
+    ax = fig.add_subplot()
+    for label, r in results.items():
+        if r.error_norm is None:
+            raise ValueError(f"result {label!r} has no error_norm; run with trajectories=True")
+        ok = r.error_norm[r.ok]
+        if ok.shape[0] == 0:
+            ax.plot([], [], label=f"{label}: no successful realisation")
+            continue
+        lo, med, hi = np.percentile(ok, PERCENTILES, axis=0)
+        (line,) = ax.plot(r.t, med, lw=1.3, label=f"{label}: median ({_failure_note(r)})")
+        ax.fill_between(
+            r.t, lo, hi, color=line.get_color(), alpha=0.25, lw=0, label=f"{label}: 5–95 %"
+        )
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("‖ε‖ [m]")
+    ax.set_yscale("log")
+    ax.grid(True, lw=0.4, alpha=0.5)
+    ax.legend(fontsize="small")
+    ax.set_title("Path-following error envelope (successful realisations)")
+    return fig
+
+
+def mse_histogram_figure(results: Mapping[str, MonteCarloResult], bins: int = 40):
+    """Histograms of MSE [m²] of the successful realisations, one per entry, shared bins."""
+    fig = _figure(8.0, 4.5)
+    ax = fig.add_subplot()
+    values = {label: r.mse[r.ok] for label, r in results.items()}
+    finite = np.concatenate([v for v in values.values()] + [np.zeros(0)])
+    if finite.size:
+        lo, hi = float(finite.min()), float(finite.max())
+        edges = np.linspace(lo, hi if hi > lo else lo + 1.0, bins + 1)
+        for label, v in values.items():
+            r = results[label]
+            ax.hist(v, bins=edges, alpha=0.5, label=f"{label} ({_failure_note(r)})")
+    else:
+        ax.text(
+            0.5,
+            0.5,
+            "no successful realisation",
+            ha="center",
+            va="center",
+            transform=ax.transAxes,
+            color="0.3",
+        )
+    ax.set_xlabel("MSE [m²]")
+    ax.set_ylabel("realisations")
+    ax.grid(True, lw=0.4, alpha=0.5)
+    if finite.size:
+        ax.legend(fontsize="small")
+    ax.set_title("MSE over the successful realisations")
+    return fig
+
+
+def disturbance_peak(result: MonteCarloResult) -> np.ndarray | None:
+    """Peak factor of the paper disturbance per realisation, scale·(1 + |a|) (the envelope's
+    maximum relative to the nominal coefficients), or ``None`` if it was not randomised."""
+    d = result.draws
+    if "amplitude" not in d:
+        return None
+    return d["scale"] * (1.0 + np.abs(d["amplitude"]))
+
+
+def failure_rate_figure(results: Mapping[str, MonteCarloResult], bins: int = 10):
+    """Failure (divergence) rate against the disturbance peak factor scale·(1 + |a|), binned
+    equally; the realisation count of each bin is printed above it."""
+    fig = _figure(8.0, 4.5)
+    ax = fig.add_subplot()
+    drawn = False
+    for label, r in results.items():
+        x = disturbance_peak(r)
+        if x is None:
+            continue
+        lo, hi = float(x.min()), float(x.max())
+        edges = np.linspace(lo, hi if hi > lo else lo + 1e-9, bins + 1)
+        which = np.clip(np.digitize(x, edges) - 1, 0, bins - 1)
+        count = np.bincount(which, minlength=bins)
+        failed = np.bincount(which, weights=r.status.diverged.astype(float), minlength=bins)
+        centres = 0.5 * (edges[:-1] + edges[1:])
+        has = count > 0
+        (line,) = ax.plot(
+            centres[has], failed[has] / count[has], "o-", label=f"{label} ({_failure_note(r)})"
+        )
+        for xc, c, f in zip(centres[has], count[has], failed[has], strict=True):
+            ax.annotate(
+                f"{int(f)}/{int(c)}",
+                (xc, f / c),
+                textcoords="offset points",
+                xytext=(0, 6),
+                ha="center",
+                fontsize="x-small",
+                color=line.get_color(),
+            )
+        drawn = True
+    if not drawn:
+        ax.text(
+            0.5,
+            0.5,
+            "the paper disturbance's amplitude was not randomised",
+            ha="center",
+            va="center",
+            transform=ax.transAxes,
+            color="0.3",
+        )
+    ax.set_xlabel("disturbance peak factor scale·(1 + |a|) [-]")
+    ax.set_ylabel("failure rate [-]")
+    ax.set_ylim(-0.05, 1.05)
+    ax.grid(True, lw=0.4, alpha=0.5)
+    if drawn:
+        ax.legend(fontsize="small")
+    ax.set_title("Divergence rate against disturbance amplitude")
+    return fig
+
+
+def save_figure(fig, path) -> None:
+    fig.savefig(path, dpi=120, format="png")
+    fig.clear()
+
+
+# --------------------------------------------------------------------------------------------
+# Command line: jaxauv montecarlo SCENARIO.toml --n 4096 --out DIR
+
+COMMAND = "montecarlo"
+_HELP_DEFAULTS = f"""\
+Without a [montecarlo] table in the scenario file the study uses these defaults
+(uncertainty.DEFAULT_TABLE): n = {unc.DEFAULT_N}, seed = {unc.DEFAULT_SEED},
+settle_threshold = {unc.DEFAULT_SETTLE_THRESHOLD} m; paper disturbance (if the scenario has
+one): amplitude a in [0, 0.3], phase in [0, 2 pi], coefficient scale in [0.5, 1.5];
+model error: each controller-model parameter x U[0.9, 1.1]; initial state: uniform
++-(1, 1, 0.5) m position, +-0.05 rad heading, +-0.1 m/s surge. A table that names none of
+the models (disturbance, current, model_error, initial) gets these models too.
+Command-line options override the table's n, seed and chunk_size.
+
+[[montecarlo.compare]] entries (a label and controller keys) run the same realisations with
+each controller; MSE histograms and envelopes then show one per controller.
+
+Writes into DIR: metrics.npz (per-realisation metrics, status, draws; keys prefixed
+"<label>/" when several controllers), summary.json (mean, std, p5/p50/p95 over the
+successful realisations; failure count and rate), envelope.png, mse_histogram.png,
+failure_rate.png. Settling time: last time ||e|| > settle_threshold, plus one period.
+"""
+
+
+class _UsageError(Exception):
+    """A user's mistake: one line on stderr, exit status 2."""
+
+
+def register(subparsers) -> None:
+    """Add the ``montecarlo`` command to ``jaxauv``'s subparsers."""
+    p = subparsers.add_parser(
+        COMMAND,
+        help="robustness statistics over many uncertain realisations of a scenario",
+        description="Run a Monte Carlo study of a scenario file: chunked, sharded over all "
+        "JAX devices, with a progress bar on stderr.",
+        epilog=_HELP_DEFAULTS,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    _add_arguments(p)
+    p.set_defaults(func=run_command)
+
+
+def _add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file (SPEC §9)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.add_argument("--n", type=int, default=None, help="realisations (default: the table's n)")
+    p.add_argument("--seed", type=int, default=None, help="PRNG seed (default: the table's)")
+    p.add_argument(
+        "--chunk-size",
+        type=int,
+        default=None,
+        metavar="C",
+        help="realisations per compiled call (default: from the memory budget)",
+    )
+    p.add_argument(
+        "--memory-budget",
+        type=float,
+        default=DEFAULT_MEMORY_BUDGET / 2**20,
+        metavar="MIB",
+        help="device memory per chunk [MiB] (default %(default)g)",
+    )
+    p.add_argument(
+        "--duration", type=float, default=None, help="replace the scenario's duration [s]"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+class ProgressBar:
+    """A text progress bar over chunks on ``stream``: realisations done/total, rate, ETA.
+
+    Redraws in place on a terminal; writes one line per update otherwise (logs). The rate
+    counts from the end of compilation, so the compile time does not distort it.
+    """
+
+    def __init__(self, label: str = "", stream=None, width: int = 28):
+        self.label = label
+        self.stream = sys.stderr if stream is None else stream
+        self.width = width
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.zero_calls = 0
+        self.start = time.perf_counter()
+
+    def __call__(self, done: int, total: int) -> None:
+        now = time.perf_counter()
+        if done == 0:
+            # First call: before compiling; second: compiled, the clock starts.
+            self.zero_calls += 1
+            self.start = now
+            if self.zero_calls == 1:
+                self._write(f"{self.label}compiling ...", final=False)
+            return
+        elapsed = now - self.start
+        rate = done / elapsed if elapsed > 0 else float("inf")
+        eta = (total - done) / rate if rate > 0 else float("inf")
+        filled = int(self.width * done / total)
+        bar = "#" * filled + "." * (self.width - filled)
+        line = f"{self.label}[{bar}] {done}/{total} realisations  {rate:,.1f}/s  ETA {_clock(eta)}"
+        self._write(line, final=done >= total)
+
+    def _write(self, line: str, final: bool) -> None:
+        if self.tty:
+            self.stream.write("\r" + line.ljust(90) + ("\n" if final else ""))
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+
+def _clock(seconds: float) -> str:
+    if not math.isfinite(seconds):
+        return "--:--"
+    seconds = int(round(seconds))
+    h, rest = divmod(seconds, 3600)
+    m, s = divmod(rest, 60)
+    return f"{h}:{m:02d}:{s:02d}" if h else f"{m:02d}:{s:02d}"
+
+
+def _one_line(message: str) -> str:
+    lines = [line.strip() for line in str(message).splitlines() if line.strip()]
+    if len(lines) <= 1:
+        return lines[0] if lines else ""
+    return lines[0] + " " + "; ".join(line.removeprefix("- ") for line in lines[1:])
+
+
+def load_study(path: str | pathlib.Path, duration: float | None = None):
+    """``(runs, table)`` of a scenario file: ``runs`` a list of ``(label, Scenario)`` (one per
+    ``[[montecarlo.compare]]`` entry, else the file's own), ``table`` its checked
+    ``[montecarlo]`` table or ``None``.
+
+    Raises:
+        ValueError: the file is not TOML or fails validation (the message names the key).
+        FileNotFoundError: no such file.
+    """
+    from jaxauv import scenario_file
+    from jaxauv.scenario import build_scenario
+
+    config = scenario_file.load_config(path)  # checks [montecarlo] too
+    if duration is not None:
+        config["duration"] = duration
+        config = scenario_file.validate(config, source=f"{path} with --duration {duration!r}")
+    table = config.pop("montecarlo", None)
+    entries = (table or {}).get("compare")
+    if not entries:
+        return [(str(config["name"]), build_scenario(config))], table
+    runs = []
+    for i, entry in enumerate(entries):
+        variant = copy.deepcopy(config)
+        variant["controller"] |= {k: v for k, v in entry.items() if k != "label"}
+        variant = scenario_file.validate(variant, source=f"{path} (montecarlo.compare[{i}])")
+        variant.pop("montecarlo", None)
+        runs.append((entry["label"], build_scenario(variant)))
+    return runs, table
+
+
+def _finite_or_none(x):
+    if isinstance(x, dict):
+        return {k: _finite_or_none(v) for k, v in x.items()}
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    return x
+
+
+def write_outputs(out: pathlib.Path, results: Mapping[str, MonteCarloResult], meta: dict) -> None:
+    """``metrics.npz``, ``summary.json`` and the three PNG figures into ``out``."""
+    several = len(results) > 1
+    arrays: dict[str, np.ndarray] = {"labels": np.array(list(results))}
+    for label, r in results.items():
+        prefix = f"{label}/" if several else ""
+        for name in (*METRICS, "settled"):
+            arrays[prefix + name] = np.asarray(getattr(r, name))
+        arrays[prefix + "diverged"] = np.asarray(r.status.diverged)
+        arrays[prefix + "first_bad"] = np.asarray(r.status.first_bad)
+        if r.error_norm is not None:
+            ok = r.error_norm[r.ok]
+            arrays[prefix + "envelope_t"] = r.t
+            if ok.shape[0]:
+                arrays[prefix + "envelope_p5_p50_p95"] = np.percentile(ok, PERCENTILES, axis=0)
+    first = next(iter(results.values()))
+    for name, values in first.draws.items():  # the same realisations for every controller
+        arrays[f"draws/{name}"] = np.asarray(values)
+    np.savez(out / "metrics.npz", **arrays)
+
+    summary = dict(meta)
+    summary["controllers"] = {label: r.statistics() for label, r in results.items()}
+    summary["definitions"] = {
+        "statistics": "over the successful (non-diverged) realisations only; std with ddof 1",
+        "settling_time": "(k*+1) T, k* the last sample with ||e|| > settle_threshold; the "
+        "duration (and not settled) if still outside at the end; 0 if never outside",
+        "control_effort": "mean over samples of ||tau||^2",
+    }
+    (out / "summary.json").write_text(json.dumps(_finite_or_none(summary), indent=2) + "\n")
+
+    save_figure(envelope_figure(results), out / "envelope.png")
+    save_figure(mse_histogram_figure(results), out / "mse_histogram.png")
+    save_figure(failure_rate_figure(results), out / "failure_rate.png")
+
+
+def run_command(args: argparse.Namespace) -> int:
+    """``jaxauv montecarlo``: 0 on success, 2 (one line on stderr) on a user's mistake."""
+    try:
+        return _run(args)
+    except _UsageError as err:
+        print(f"jaxauv {COMMAND}: error: {_one_line(str(err))}", file=sys.stderr)
+        return 2
+
+
+def _run(args: argparse.Namespace) -> int:
+    jax.config.update("jax_enable_x64", True)  # SPEC: float64 by default
+    try:
+        runs, table = load_study(args.scenario, args.duration)
+    except (ValueError, OSError) as err:
+        raise _UsageError(str(err)) from None
+    table = table or {}
+    n = args.n if args.n is not None else table.get("n", unc.DEFAULT_N)
+    seed = args.seed if args.seed is not None else table.get("seed", unc.DEFAULT_SEED)
+    chunk = args.chunk_size if args.chunk_size is not None else table.get("chunk_size")
+    for name, value, minimum in (("--n", n, 1), ("--seed", seed, 0), ("--chunk-size", chunk, 1)):
+        if value is not None and value < minimum:
+            raise _UsageError(f"{name} is {value}; expected an integer >= {minimum}")
+    if not args.memory_budget > 0:
+        raise _UsageError(f"--memory-budget is {args.memory_budget}; expected a number > 0")
+    threshold = table.get("settle_threshold", unc.DEFAULT_SETTLE_THRESHOLD)
+    out = pathlib.Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / ".write-check").write_text("")
+        (out / ".write-check").unlink()
+    except OSError as err:
+        reason = err.strerror or err
+        raise _UsageError(f"cannot write to output directory {out}: {reason}") from None
+
+    try:
+        specs = [unc.spec_from_table(table or None, s) for _, s in runs]
+        for (_, s), spec in zip(runs, specs, strict=True):
+            unc.check_applicable(s, spec)
+    except ValueError as err:
+        raise _UsageError(f"{args.scenario}: {err}") from None
+
+    started = time.perf_counter()
+    results: dict[str, MonteCarloResult] = {}
+    for (label, scenario), spec in zip(runs, specs, strict=True):
+        bar = None if args.quiet else ProgressBar(f"{label}: " if len(runs) > 1 else "")
+        results[label] = montecarlo(
+            scenario,
+            n,
+            seed,
+            uncertainty=spec,
+            chunk_size=chunk,
+            memory_budget_bytes=int(args.memory_budget * 2**20),
+            trajectories=True,
+            downsample=table.get("downsample"),
+            settle_threshold=threshold,
+            progress=bar,
+        )
+    wall = time.perf_counter() - started
+    first = next(iter(results.values()))
+    meta = {
+        "scenario": str(args.scenario),
+        "n": n,
+        "seed": seed,
+        "wall_time_s": wall,
+        "compile_time_s": {k: r.compile_time for k, r in results.items()},
+        "run_time_s": {k: r.run_time for k, r in results.items()},
+        "chunk_size": first.chunk_size,
+        "n_chunks": first.n_chunks,
+        "devices": first.n_devices,
+        "duration_s": first.duration,
+        "settle_threshold_m": threshold,
+        "montecarlo_table": "given" if table else "defaults (uncertainty.DEFAULT_TABLE)",
+    }
+    write_outputs(out, results, meta)
+    for label, r in results.items():
+        s = r.statistics()
+        mse = s["metrics"]["mse"]
+        print(
+            f"{label}: {s['successful']}/{r.n} ok, {r.failures} diverged "
+            f"({100 * r.failure_rate:.1f} %); MSE median {mse['p50']:.4g} m^2 "
+            f"[p5 {mse['p5']:.4g}, p95 {mse['p95']:.4g}]",
+            file=sys.stderr,
+        )
+    print(f"wrote {out}/metrics.npz, summary.json and 3 figures in {wall:.1f} s", file=sys.stderr)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m jaxauv.montecarlo SCENARIO.toml ...`` (the same as ``jaxauv montecarlo``)."""
+    parser = argparse.ArgumentParser(
+        prog=f"jaxauv {COMMAND}",
+        epilog=_HELP_DEFAULTS,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    _add_arguments(parser)
+    return run_command(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
