@@ -649,6 +649,20 @@ def mse_histogram_figure(results: Mapping[str, MonteCarloResult], bins: int = 40
     return fig
 
 
+def failure_count_figure(results: Mapping[str, MonteCarloResult]):
+    """Bar chart of the diverged realisations per entry of ``results``, "k/n" on each bar."""
+    fig = _figure(6.0, 3.2)
+    ax = fig.add_subplot()
+    labels = list(results)
+    counts = [results[k].failures for k in labels]
+    bars = ax.bar(labels, counts, color=[f"C{i}" for i in range(len(labels))])
+    ax.bar_label(bars, [f"{results[k].failures}/{results[k].n}" for k in labels])
+    ax.set_ylabel("diverged realisations")
+    ax.set_ylim(0, 1.15 * max(r.n for r in results.values()))
+    ax.set_title("Failures over the same realisations")
+    return fig
+
+
 def disturbance_peak(result: MonteCarloResult) -> np.ndarray | None:
     """Peak factor of the paper disturbance per realisation, scale·(1 + |a|) (the envelope's
     maximum relative to the nominal coefficients), or ``None`` if it was not randomised."""
