@@ -70,11 +70,13 @@ PERCENTILES = (5, 50, 95)
 DEFAULT_MEMORY_BUDGET = 1 << 30  # bytes per chunk
 DEFAULT_MAX_CHUNK = 1024  # realisations; keeps the progress bar moving on long studies
 DEFAULT_TRAJECTORY_POINTS = 500  # downsampled samples kept when ``downsample`` is not given
-# Working memory of one realisation's loop body, independent of the horizon: the fuzzy
-# scheduler's sampled output sets (3 channels x 3 outputs x 101 points x up to 49 rules) and
-# RK4 stages dominate. Measured from XLA's memory analysis of the paper's fuzzy PID
-# (~0.2 MB/realisation), with a margin.
-WORKING_BYTES_PER_REALISATION = 512 * 1024
+# Device memory of one realisation in a chunk, from XLA's memory analysis of the compiled
+# chunk program (CPU, float64, ellipse, 4000 samples): the loop body's working set is ~9 kB for
+# the fuzzy PID (XLA fuses the sampled output sets) and ~1 kB for the PID; a Gauss-Markov
+# current adds ~6x its sequence (the normal draws, the random bits behind them, the scan's
+# stacked output). The constants below keep a margin over both.
+WORKING_BYTES_PER_REALISATION = 64 * 1024
+SEQUENCE_BYTES_FACTOR = 8
 BATCH_AXIS = "batch"
 
 
@@ -222,8 +224,9 @@ def bytes_per_realisation(
 ) -> int:
     """Estimated device memory [bytes] one realisation of a chunk needs.
 
-    The disturbance sequence carried through the scan (e.g. a Gauss–Markov current, n×5), the
-    downsampled buffers (twice: carry and output) and ``WORKING_BYTES_PER_REALISATION``.
+    ``SEQUENCE_BYTES_FACTOR`` times the disturbance sequence carried through the scan (e.g. a
+    Gauss–Markov current, n×5), the downsampled buffers (twice: carry and output) and
+    ``WORKING_BYTES_PER_REALISATION``.
     """
     n = base.n_samples
     scenario = base
@@ -235,7 +238,7 @@ def bytes_per_realisation(
     )
     width = {"error_norm": 1, "state": 10}
     buffer_bytes = 2 * 8 * (-(-n // downsample)) * sum(width[f] for f in fields)
-    return int(WORKING_BYTES_PER_REALISATION + seq_bytes + buffer_bytes)
+    return int(WORKING_BYTES_PER_REALISATION + SEQUENCE_BYTES_FACTOR * seq_bytes + buffer_bytes)
 
 
 def choose_chunk_size(
@@ -370,8 +373,15 @@ def _to_host(tree):
 
 
 def _replicated(tree, mesh: Mesh):
+    """``tree``'s leaves as global arrays replicated on every device of ``mesh`` (built from
+    host data per shard, so it works with several processes, each passing the same values)."""
     sharding = NamedSharding(mesh, P())
-    return jax.tree_util.tree_map(lambda x: jax.device_put(jnp.asarray(x), sharding), tree)
+
+    def put(x):
+        host = np.asarray(x)
+        return jax.make_array_from_callback(host.shape, sharding, lambda idx: host[idx])
+
+    return jax.tree_util.tree_map(put, tree)
 
 
 def _batch_sharded(host_array: np.ndarray, mesh: Mesh):

@@ -355,3 +355,21 @@ def test_cli_writes_outputs_and_refuses_bad_files(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "montecarlo.n is -3" in err, err
     assert mc.main([str(tmp_path / "missing.toml"), "--out", str(tmp_path / "x")]) == 2
+
+
+def test_chunk_size_from_memory_budget(base):
+    mib = 1 << 20
+    # 100 MiB at 1 MiB a realisation: 100, a multiple of the 2 devices; capped by n and the
+    # default maximum; at least one realisation per device.
+    assert mc.choose_chunk_size(1000, mib, n_devices=2, memory_budget_bytes=100 * mib) == 100
+    assert mc.choose_chunk_size(1000, mib, n_devices=3, memory_budget_bytes=100 * mib) == 99
+    assert mc.choose_chunk_size(13, mib, n_devices=2, memory_budget_bytes=100 * mib) == 14
+    assert mc.choose_chunk_size(10**6, 1, memory_budget_bytes=mib) == mc.DEFAULT_MAX_CHUNK
+    assert mc.choose_chunk_size(10, 10 * mib, n_devices=4, memory_budget_bytes=mib) == 4
+    # A Gauss-Markov current carries an n x 5 sequence through the scan: the estimate grows
+    # with the horizon by SEQUENCE_BYTES_FACTOR x 8 bytes x 5 per sample.
+    spec = unc.UncertaintySpec(current=unc.CurrentUncertainty(jnp.ones(5), jnp.ones(5)))
+    longer = paper_scenario("ellipse", "pid1", duration=4.0)
+    growth = mc.bytes_per_realisation(longer, spec) - mc.bytes_per_realisation(base, spec)
+    assert growth == mc.SEQUENCE_BYTES_FACTOR * 8 * 5 * (longer.n_samples - base.n_samples)
+    assert mc.bytes_per_realisation(longer) == mc.bytes_per_realisation(base)
