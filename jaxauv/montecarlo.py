@@ -507,7 +507,8 @@ def montecarlo(
         chunk_size: realisations per compiled call (rounded up to a multiple of the device
             count); default from ``memory_budget_bytes`` and the horizon
             (:func:`bytes_per_realisation`, :func:`choose_chunk_size`).
-        memory_budget_bytes: device memory one chunk may use.
+        memory_budget_bytes: device memory one chunk may use. Two chunks are in flight at
+            once (the next is dispatched while the last is copied to the host).
         trajectories: ``True`` or ``"error_norm"`` keeps ‖ε‖ every ``downsample``-th sample,
             ``"state"`` the state, or a sequence of both; ``False`` keeps none.
         downsample: keep every k-th sample; default so that about 500 are kept.

@@ -196,7 +196,8 @@ class UncertaintySpec:
 
 
 def _paper_parts(disturbance) -> list[int] | None:
-    """Indices of the ``PaperDisturbance`` parts (``None`` index list for a bare one)."""
+    """``None`` for a bare ``PaperDisturbance``; else the indices of the ``PaperDisturbance``
+    parts of a ``SumDisturbance`` (``[]`` when there are none, or for any other kind)."""
     if isinstance(disturbance, dist.PaperDisturbance):
         return None
     if isinstance(disturbance, dist.SumDisturbance):
