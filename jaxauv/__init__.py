@@ -18,9 +18,14 @@ from jaxauv.controllers import BacksteppingController as BacksteppingController
 from jaxauv.controllers import FuzzyPIDController as FuzzyPIDController
 from jaxauv.controllers import PIDController as PIDController
 from jaxauv.controllers import PIDGains as PIDGains
+from jaxauv.disturbance import GaussMarkovCurrent as GaussMarkovCurrent
 from jaxauv.disturbance import NoDisturbance as NoDisturbance
 from jaxauv.disturbance import PaperDisturbance as PaperDisturbance
+from jaxauv.disturbance import SumDisturbance as SumDisturbance
 from jaxauv.guidance import GuidanceParams as GuidanceParams
+from jaxauv.montecarlo import MonteCarloResult as MonteCarloResult
+from jaxauv.montecarlo import montecarlo as montecarlo
+from jaxauv.montecarlo import run_batch as run_batch
 from jaxauv.params import PlantParams as PlantParams
 from jaxauv.paths import CustomPath as CustomPath
 from jaxauv.paths import EllipsePath as EllipsePath
@@ -36,3 +41,9 @@ from jaxauv.scenario_file import load_config as load_config
 from jaxauv.scenario_file import load_scenario as load_scenario
 from jaxauv.scenario_file import save_scenario as save_scenario
 from jaxauv.scenario_file import validate as validate_config
+from jaxauv.uncertainty import CurrentUncertainty as CurrentUncertainty
+from jaxauv.uncertainty import InitialStateUncertainty as InitialStateUncertainty
+from jaxauv.uncertainty import ModelErrorUncertainty as ModelErrorUncertainty
+from jaxauv.uncertainty import PaperDisturbanceUncertainty as PaperDisturbanceUncertainty
+from jaxauv.uncertainty import UncertaintySpec as UncertaintySpec
+from jaxauv.uncertainty import sample_scenarios as sample_scenarios
