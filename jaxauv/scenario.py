@@ -103,6 +103,12 @@ PATH_DEFAULTS: dict[str, dict[str, Any]] = {
 }
 
 CONTROLLER_KINDS = ("pid", "fuzzy_pid", "backstepping")
+# Optional [fuzzy] keys: membership parameters and rule weights that replace the paper's
+# (SPEC §5), e.g. as written by ``jaxauv tune``. Absent keys keep the paper's values, so they
+# have no entry in DEFAULTS. Shapes are those of the ``FuzzySystem`` fields of the same name.
+FUZZY_PARAMETER_KEYS = (
+    "input_centres", "input_widths", "output_centres", "output_widths", "rules",
+)
 DISTURBANCE_KINDS = ("none", "paper")
 
 
@@ -166,6 +172,9 @@ def build_scenario(config: dict) -> Scenario:
             defuzz=fz["defuzz"],
             resolution=int(fz["resolution"]),
         )
+        given = {k: _array(fz[k]) for k in FUZZY_PARAMETER_KEYS if k in fz}
+        if given:
+            system = dataclasses.replace(system, **given)
         controller = FuzzyPIDController(
             gains, model, system, _array(ctrl["input_scale"]), _array(ctrl["output_scale"])
         )

@@ -27,13 +27,23 @@ try:
 except ModuleNotFoundError:  # Python 3.10: the same parser, packaged separately.
     import tomli as tomllib
 
-from jaxauv.fuzzy import DEFUZZ_METHODS, FAMILIES, TNORMS
+# The universes are the paper's (SPEC §5), fixed: tuned centres must stay inside them.
+from jaxauv.fuzzy import (
+    _PAPER_INPUT_UNIVERSE,
+    _PAPER_OUTPUT_UNIVERSE,
+    DEFUZZ_METHODS,
+    FAMILIES,
+    LABELS_5,
+    LABELS_7,
+    TNORMS,
+)
 from jaxauv.params import CASE_FACTORS, NOMINAL_VALUES, PARAM_NAMES
 from jaxauv.paths import PATH_KINDS
 from jaxauv.scenario import (
     CONTROLLER_KINDS,
     DEFAULTS,
     DISTURBANCE_KINDS,
+    FUZZY_PARAMETER_KEYS,
     PATH_DEFAULTS,
     Scenario,
     build_scenario,
@@ -220,7 +230,8 @@ def _check_structure(checks: _Checks, config: dict) -> None:
         if table == "path":
             _check_path_keys(checks, given)
             continue
-        _unknown_keys(checks, given, list(default), f"{table}.")
+        optional = list(FUZZY_PARAMETER_KEYS) if table == "fuzzy" else []
+        _unknown_keys(checks, given, [*default, *optional], f"{table}.")
         for sub, sub_default in default.items():
             if isinstance(sub_default, dict) and sub in given:
                 if not isinstance(given[sub], dict):
@@ -345,6 +356,9 @@ def _check_values(checks: _Checks, c: dict) -> dict:
         MIN_FUZZY_RESOLUTION,
         f"an integer >= {MIN_FUZZY_RESOLUTION}",
     )
+    if any(k in fz for k in FUZZY_PARAMETER_KEYS) and "sets" in out["fuzzy"]:
+        if isinstance(out["fuzzy"]["sets"], int) and out["fuzzy"]["sets"] in (5, 7):
+            _check_fuzzy_parameters(checks, fz, out["fuzzy"])
 
     out["plant"]["params"] = _parameters(checks, "plant.params", c["plant"]["params"])
 
@@ -359,6 +373,71 @@ def _check_values(checks: _Checks, c: dict) -> dict:
     for key in ("amplitude", "omega", "phase"):
         od[key] = _number(checks, f"disturbance.{key}", d[key])
     return out
+
+
+_FUZZY_INPUTS = ("e", "ec")
+_FUZZY_OUTPUTS = ("dkp", "dki", "dkd")
+
+
+def _check_fuzzy_parameters(checks: _Checks, fz: dict, out: dict) -> None:
+    """The optional tuned membership parameters and rules of [fuzzy] (``FUZZY_PARAMETER_KEYS``).
+
+    Centres (rows e, ec / dkp, dki, dkd; one column per set) must ascend strictly, since a
+    triangle's feet are its neighbours' centres, and lie inside the variable's universe
+    (SPEC §5); widths are Gaussian sigmas (> 0, family "gaussian" only); rules are consequent
+    weights in [0, 1], indexed [output, e-set, ec-set, output-set].
+    """
+    n = out["sets"]
+    labels = LABELS_7 if n == 7 else LABELS_5
+    family = fz["family"]
+    universes = {"input": _PAPER_INPUT_UNIVERSE, "output": _PAPER_OUTPUT_UNIVERSE}
+    rows_of = {"input": _FUZZY_INPUTS, "output": _FUZZY_OUTPUTS}
+    for side in ("input", "output"):
+        rows = rows_of[side]
+        key = f"{side}_centres"
+        if key in fz:
+            centres = out[key] = _matrix(checks, f"fuzzy.{key}", fz[key], rows, labels)
+            if centres is not _BAD:
+                for name, row, (lo, hi) in zip(rows, centres, universes[side], strict=True):
+                    if not all(a < b for a, b in zip(row[:-1], row[1:], strict=True)):
+                        checks.fail(
+                            f"fuzzy.{key} row {name} is {row!r}; expected strictly ascending "
+                            f"centres ({', '.join(labels)})"
+                        )
+                    elif not (lo <= row[0] and row[-1] <= hi):
+                        checks.fail(
+                            f"fuzzy.{key} row {name} is {row!r}; expected centres inside the "
+                            f"universe [{lo!r}, {hi!r}] of {name}"
+                        )
+        key = f"{side}_widths"
+        if key in fz:
+            if family != "gaussian":
+                checks.fail(
+                    f"fuzzy.{key} is given but fuzzy.family is {family!r}; widths are the "
+                    f"sigmas of the 'gaussian' family (a triangle's feet are its neighbours' "
+                    f"centres)"
+                )
+                continue
+            widths = out[key] = _matrix(checks, f"fuzzy.{key}", fz[key], rows, labels)
+            if widths is not _BAD and not all(w > 0 for row in widths for w in row):
+                checks.fail(f"fuzzy.{key} is {_show(widths)}; expected widths > 0")
+    if "rules" in fz:
+        expected = (len(_FUZZY_OUTPUTS), n, n, n)
+        what = (
+            f"an array of shape {expected} [output (dkp, dki, dkd), e-set, ec-set, output-set] "
+            f"of consequent weights in [0, 1]"
+        )
+        try:
+            rules = np.asarray(fz["rules"], dtype=float)
+        except (TypeError, ValueError):
+            checks.fail(f"fuzzy.rules is {_show(fz['rules'])}; expected {what}")
+            return
+        if _is_number(fz["rules"]) or rules.shape != expected:
+            checks.fail(f"fuzzy.rules has shape {rules.shape}; expected {what}")
+        elif not (np.all(np.isfinite(rules)) and np.all((rules >= 0) & (rules <= 1))):
+            checks.fail(f"fuzzy.rules has entries outside [0, 1]; expected {what}")
+        else:
+            out["rules"] = rules.tolist()
 
 
 def validate(config: dict, source: str = "<scenario>") -> dict:
