@@ -1,0 +1,154 @@
+"""``jaxauv reproduce``: the smoke run's outputs, and the committed full run's numbers.
+
+The quick run goes through ``jaxauv.cli.main`` in-process (as a user would call it) and is
+checked against the paper's printed Table 5, typed in here from the paper, not taken from
+``jaxauv.reproduce``. The committed ``experiments/results/tables.json`` is checked against a
+fresh computation of the numbers that do not depend on the run's horizon: Table 5 and the
+ellipse steady state of the full 200 s run.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import pathlib
+
+import numpy as np
+import pytest
+
+from jaxauv import cli, reproduce
+
+REPO_ROOT = pathlib.Path(__file__).resolve().parents[1]
+COMMITTED = REPO_ROOT / "experiments" / "results"
+
+# Paper, Table 5, 7-valued TMF: (e, ec) -> (dkp, dki, dkd), as printed.
+PAPER_TABLE5_7TMF = {
+    (0.07, -0.1): ("1.31", "0.00062", "1.22"),
+    (-0.07, -0.1): ("1.96", "-0.00111", "0.113"),
+    (-0.07, 0.1): ("1.69", "-0.00062", "0.113"),
+    (0.07, 0.1): ("1.17", "0.00111", "1.22"),
+}
+
+
+def _numbers(obj, where="tables"):
+    """Every number in a JSON-like object, with where it is (bools are flags, not numbers)."""
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            yield from _numbers(v, f"{where}.{k}")
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            yield from _numbers(v, f"{where}[{i}]")
+    elif isinstance(obj, (int, float)) and not isinstance(obj, bool):
+        yield where, obj
+
+
+def _matches_printed(value: float, printed: str) -> bool:
+    decimals = len(printed.split(".")[1])
+    return round(value, decimals) == float(printed)
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduce")
+    import contextlib
+    import io
+
+    stderr = io.StringIO()
+    with contextlib.redirect_stderr(stderr):
+        status = cli.main(["reproduce", "--quick", "--out", str(out)])
+    return status, out, stderr.getvalue()
+
+
+def test_quick_run_writes_every_output(quick_run):
+    status, out, stderr = quick_run
+    assert status == 0, stderr
+    for name in reproduce.FIGURE_FILES:
+        path = out / name
+        assert path.is_file(), f"missing figure {name}"
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", f"{name} is not a PNG"
+    assert (out / "REPORT.md").is_file()
+    tables = json.loads((out / "tables.json").read_text(encoding="utf-8"))
+    numbers = list(_numbers(tables))
+    assert len(numbers) > 500  # the tables are there, not an empty shell
+    bad = [(where, x) for where, x in numbers if not math.isfinite(x)]
+    assert not bad, f"non-finite numbers in tables.json: {bad[:5]}"
+    assert tables["meta"]["mode"] == "quick"
+    # The report and the JSON carry the same figures list, and the report links each one.
+    report = (out / "REPORT.md").read_text(encoding="utf-8")
+    for name in tables["figures"]:
+        assert f"({name})" in report
+
+
+def test_quick_run_progress_and_total_time_on_stderr(quick_run):
+    _, _, stderr = quick_run
+    lines = [line for line in stderr.splitlines() if line.startswith("reproduce: [")]
+    assert len(lines) >= 10  # one per batch: five structures per example
+    assert all(line.rstrip().endswith("s") or "diverged" in line for line in lines)
+    assert "reproduce: total" in stderr.splitlines()[-1]
+
+
+def test_quick_run_table5_matches_the_paper(quick_run):
+    _, out, _ = quick_run
+    tables = json.loads((out / "tables.json").read_text(encoding="utf-8"))
+    t5 = tables["table5"]
+    variant = t5["variants"]["7-TMF"]
+    for i, inputs in enumerate(t5["inputs"]):
+        printed = PAPER_TABLE5_7TMF[tuple(inputs)]
+        for k in range(3):
+            assert _matches_printed(variant["ours"][i][k], printed[k]), (
+                inputs,
+                k,
+                variant["ours"][i][k],
+            )
+            assert variant["match"][i][k] is True
+
+
+def test_quick_run_reports_divergence_as_divergence(quick_run):
+    """PID 2 diverges at ~11 s with SPEC's defaults (inside the 40 s quick horizon): it must be
+    reported as diverged with its time, never as a number."""
+    _, out, _ = quick_run
+    tables = json.loads((out / "tables.json").read_text(encoding="utf-8"))
+    for table in ("table7", "table8"):
+        pid2 = tables[table]["rows"]["pid2"]["ours"]
+        assert pid2["diverged"] is True
+        assert pid2["mse"] is None and pid2["mae"] is None
+        assert 5.0 < pid2["diverged_at_s"] < 20.0
+        assert tables[table]["rows"]["pid2"]["ratio"] == {"mse": None, "mae": None}
+    claims = {(c["example"], c["other"]): c["ours"] for c in tables["claims"]}
+    assert claims[("tanh", "pid2")] == "not testable"
+    report = (out / "REPORT.md").read_text(encoding="utf-8")
+    assert "**diverged** at t = " in report
+
+
+@pytest.mark.skipif(not (COMMITTED / "tables.json").is_file(), reason="no committed full run")
+def test_committed_tables_match_a_fresh_computation():
+    committed = json.loads((COMMITTED / "tables.json").read_text(encoding="utf-8"))
+    assert committed["meta"]["mode"] == "full"
+    assert committed["meta"]["durations_s"] == {"tanh": 450.0, "ellipse": 200.0}
+
+    # Table 5 is pure fuzzy inference: it must agree to rounding.
+    fresh = reproduce.table5()
+    for name, variant in fresh.items():
+        np.testing.assert_allclose(
+            committed["table5"]["variants"][name]["ours"],
+            variant["ours"],
+            rtol=1e-12,
+            atol=1e-15,
+            err_msg=name,
+        )
+
+    # The steady state: the committed number comes from a vmapped batch, the fresh one from a
+    # single run; they differ only in floating-point evaluation order, which a converging loop
+    # does not amplify. 1e-6 relative is far below the paper's printed digits.
+    steady = reproduce.ellipse_steady_state()
+    assert steady["window_s"] == committed["steady_state"]["window_s"]
+    for k, v in steady["mean"].items():
+        assert committed["steady_state"]["mean"][k] == pytest.approx(v, rel=1e-6, abs=1e-9), k
+    # And it is the paper's §4.2 steady state to its printed digits (v, r, U) / within 0.5 %
+    # (τr, which SPEC §8 also puts at about -1008).
+    mean = steady["mean"]
+    assert round(mean["v"], 2) == -0.52
+    assert round(mean["r"], 2) == 0.03
+    assert round(mean["U"], 1) == 2.0
+    assert mean["tau_r"] == pytest.approx(-1007.0, rel=5e-3)
+    assert mean["u"] < mean["U"]
