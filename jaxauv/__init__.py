@@ -23,9 +23,9 @@ from jaxauv.disturbance import NoDisturbance as NoDisturbance
 from jaxauv.disturbance import PaperDisturbance as PaperDisturbance
 from jaxauv.disturbance import SumDisturbance as SumDisturbance
 from jaxauv.guidance import GuidanceParams as GuidanceParams
-from jaxauv.montecarlo import MonteCarloResult as MonteCarloResult
-from jaxauv.montecarlo import montecarlo as montecarlo
-from jaxauv.montecarlo import run_batch as run_batch
+from jaxauv.monte_carlo import MonteCarloResult as MonteCarloResult
+from jaxauv.monte_carlo import montecarlo as montecarlo
+from jaxauv.monte_carlo import run_batch as run_batch
 from jaxauv.params import PlantParams as PlantParams
 from jaxauv.paths import CustomPath as CustomPath
 from jaxauv.paths import EllipsePath as EllipsePath

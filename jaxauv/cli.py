@@ -27,7 +27,7 @@ function ``(args: argparse.Namespace) -> int`` (the exit code)::
 ``register`` is looked up in two places:
 
 - the built-in command modules ``BUILTIN_COMMAND_MODULES`` (``jaxauv.reproduce``,
-  ``jaxauv.montecarlo``); one that does not exist yet is skipped, but any other import error
+  ``jaxauv.monte_carlo``); one that does not exist yet is skipped, but any other import error
   in it is raised, so a broken module is never silently missing;
 - every entry point of the group ``jaxauv.commands``, each naming a ``register`` function.
   This is how a package that depends on jaxauv (``optimize``'s ``tune``) adds a command
@@ -61,7 +61,7 @@ import jax
 import numpy as np
 
 PROG = "jaxauv"
-BUILTIN_COMMAND_MODULES = ("jaxauv.reproduce", "jaxauv.montecarlo")
+BUILTIN_COMMAND_MODULES = ("jaxauv.reproduce", "jaxauv.monte_carlo")
 ENTRY_POINT_GROUP = "jaxauv.commands"
 USAGE_ERROR = 2  # argparse's exit status for a usage error; used for every user mistake
 

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxauv import montecarlo as mc
+from jaxauv import monte_carlo as mc
 from jaxauv import uncertainty as unc
 from jaxauv.closed_loop import simulate
 from jaxauv.disturbance import GaussMarkovCurrent
@@ -279,7 +279,7 @@ SHARDING_SCRIPT = textwrap.dedent(
     """
     import json, jax, numpy as np
     jax.config.update("jax_enable_x64", True)
-    from jaxauv import montecarlo as mc, uncertainty as unc
+    from jaxauv import monte_carlo as mc, uncertainty as unc
     from jaxauv.scenario import paper_scenario
     base = paper_scenario("ellipse", "pid1", duration=2.0)
     spec = unc.default_uncertainty(base)

@@ -1023,7 +1023,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m jaxauv.montecarlo SCENARIO.toml ...`` (the same as ``jaxauv montecarlo``)."""
+    """``python -m jaxauv.monte_carlo SCENARIO.toml ...`` (the same as ``jaxauv montecarlo``)."""
     parser = argparse.ArgumentParser(
         prog=f"jaxauv {COMMAND}",
         epilog=_HELP_DEFAULTS,
