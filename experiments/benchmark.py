@@ -1,0 +1,394 @@
+"""Benchmark of the closed loop (issue 4, "Performance"): prints a table and writes
+``experiments/results/benchmark.json``.
+
+    python experiments/benchmark.py            # the full run (about 20 minutes on 2 cores)
+    python experiments/benchmark.py --quick    # a smoke run with tiny sizes
+
+Measured on this machine, with compile time excluded (one warm-up call, then the best of
+``--repeats`` calls, each ended by ``block_until_ready``):
+
+- throughput of the paper's ellipse fuzzy PID (``jaxauv.summarize_batch``: statistics only) in
+  realisation-steps/s, float64 here and float32 in a subprocess with x64 off, per batch size
+  and defuzzifier ("centroid" = 101-point, "exact");
+- the NumPy baseline (``experiments/baselines/numpy_closed_loop.py``) at the same batch sizes
+  (fewer steps: its cost is linear in them) and the ratio;
+- the fuzzy scheduler alone (``jaxauv.fuzzy.infer`` on a batch) against scikit-fuzzy's control
+  API, points/s;
+- compile time at two horizons, ``value_and_grad`` over forward time, and the peak memory of
+  a gradient with and without checkpointing (a fresh subprocess each).
+
+Every timing is stored with ``os.getloadavg()`` before and after it: the 2 cores are shared.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+RESULTS = HERE / "results" / "benchmark.json"
+MODES = ("exact", "centroid")
+MEMORY_EXECUTE_LIMIT = 3 * 2**30  # bytes of XLA temporaries above which a gradient is not run
+
+
+def _x64(enabled: bool) -> None:
+    import jax
+
+    jax.config.update("jax_enable_x64", enabled)
+
+
+def machine_info() -> dict:
+    import jax
+
+    model = platform.processor()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {
+        "cpu": model,
+        "cores": os.cpu_count(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "jax": jax.__version__,
+        "devices": [str(d) for d in jax.devices()],
+    }
+
+
+def ellipse_batch(defuzz: str, batch: int, steps: int, seed: int = 0):
+    """B paper ellipse fuzzy-PID scenarios (every leaf with axis B), initial states spread
+    around the paper's (as a Monte Carlo over initial conditions would)."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from jaxauv.scenario import paper_scenario
+
+    base = paper_scenario("ellipse", "fuzzy", duration=steps * 0.05, fuzzy={"defuzz": defuzz})
+    stacked = jax.tree_util.tree_map(
+        lambda x: jnp.broadcast_to(jnp.asarray(x), (batch, *jnp.shape(x))), base
+    )
+    rng = np.random.default_rng(seed)
+    spread = np.array([2.0, 2.0, 1.0, 0.0, 0.2, 0.1, 0.0, 0.0, 0.0, 0.0])
+    x0 = np.asarray(base.initial_state) + rng.normal(size=(batch, 10)) * spread
+    return dataclasses.replace(stacked, initial_state=jnp.asarray(x0, dtype=base.initial_state.dtype))
+
+
+def best_time(fn, *args, repeats: int = 3) -> tuple[float, dict]:
+    """(best wall time of ``repeats`` calls after one warm-up, load averages)."""
+    import jax
+
+    jax.block_until_ready(fn(*args))
+    before = os.getloadavg()
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        best = min(best, time.perf_counter() - start)
+    return best, {"load_before": before, "load_after": os.getloadavg()}
+
+
+# -- parts ------------------------------------------------------------------------------
+
+
+def part_throughput(batches, steps, repeats) -> list[dict]:
+    import jax
+
+    import jaxauv
+
+    dtype = "float64" if jax.config.jax_enable_x64 else "float32"
+    rows = []
+    for mode in MODES:
+        for b in batches:
+            scenarios = ellipse_batch(mode, b, steps)
+            t, load = best_time(jaxauv.summarize_batch, scenarios, repeats=repeats)
+            rows.append(
+                {"dtype": dtype, "defuzz": mode, "batch": b, "steps": steps, "seconds": t,
+                 "realisation_steps_per_s": b * steps / t, **load}
+            )
+            print(f"  jax {dtype} {mode:8s} B={b:6d}: {b * steps / t:12,.0f} rs/s", flush=True)
+    return rows
+
+
+def part_numpy(batches, steps, repeats) -> list[dict]:
+    import numpy as np
+
+    sys.path.insert(0, str(HERE / "baselines"))
+    from numpy_closed_loop import EllipseFuzzyPID
+
+    rows = []
+    for mode in MODES:
+        sim = EllipseFuzzyPID(defuzz=mode)
+        for b in batches:
+            x0 = np.asarray(ellipse_batch(mode, b, 1).initial_state)
+            before = os.getloadavg()
+            best = float("inf")
+            for _ in range(repeats):
+                start = time.perf_counter()
+                sim.run(x0, steps)
+                best = min(best, time.perf_counter() - start)
+            rows.append(
+                {"defuzz": mode, "batch": b, "steps": steps, "seconds": best,
+                 "realisation_steps_per_s": b * steps / best, "load_before": before,
+                 "load_after": os.getloadavg()}
+            )
+            print(f"  numpy   {mode:8s} B={b:6d}: {b * steps / best:12,.0f} rs/s", flush=True)
+    return rows
+
+
+def skfuzzy_controller():
+    """The paper's scheduler (SPEC §5) in scikit-fuzzy's control API: 7 triangles per
+    variable, 49 rules with three consequents, min/max Mamdani, centroid on 101 points."""
+    import numpy as np
+    import skfuzzy as fuzz
+    from skfuzzy import control as ctrl
+
+    from jaxauv.fuzzy import LABELS_7, paper_rule_indices
+
+    def variable(kind, name, lo, hi, points):
+        var = kind(np.linspace(lo, hi, points), name)
+        c = np.linspace(lo, hi, 7)
+        for j, label in enumerate(LABELS_7):
+            var[label] = fuzz.trimf(var.universe, [c[max(j - 1, 0)], c[j], c[min(j + 1, 6)]])
+        return var
+
+    # Input grids put every centre on a grid point, so skfuzzy's interpolation is exact.
+    e = variable(ctrl.Antecedent, "e", -0.3, 0.3, 61)
+    ec = variable(ctrl.Antecedent, "ec", -1.5, 1.5, 61)
+    outs = [
+        variable(ctrl.Consequent, name, lo, hi, 101)
+        for name, lo, hi in (("dkp", 0.0, 3.0), ("dki", -0.005, 0.005), ("dkd", -1.0, 4.0))
+    ]
+    table = paper_rule_indices(7)
+    rules = [
+        ctrl.Rule(e[LABELS_7[a]] & ec[LABELS_7[b]], [out[LABELS_7[table[o, a, b]]] for o, out in enumerate(outs)])
+        for a in range(7)
+        for b in range(7)
+    ]
+    return ctrl.ControlSystemSimulation(ctrl.ControlSystem(rules))
+
+
+def part_fuzzy(n_jax, n_skfuzzy, repeats) -> list[dict]:
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from jaxauv import fuzzy
+
+    rng = np.random.default_rng(1)
+    e = rng.uniform(-0.3, 0.3, n_jax)
+    ec = rng.uniform(-1.5, 1.5, n_jax)
+    sim = skfuzzy_controller()
+    before = os.getloadavg()
+    start = time.perf_counter()
+    sk = []
+    for k in range(n_skfuzzy):
+        sim.input["e"], sim.input["ec"] = e[k], ec[k]
+        sim.compute()
+        sk.append([sim.output["dkp"], sim.output["dki"], sim.output["dkd"]])
+    sk_rate = n_skfuzzy / (time.perf_counter() - start)
+    sk_load = {"load_before": before, "load_after": os.getloadavg()}
+    rows = []
+    for mode in MODES:
+        system = fuzzy.paper_system(defuzz=mode)
+        infer = jax.jit(fuzzy.infer)
+        t, load = best_time(infer, system, jnp.asarray(e), jnp.asarray(ec), repeats=repeats)
+        ours = np.asarray(infer(system, jnp.asarray(e[:n_skfuzzy]), jnp.asarray(ec[:n_skfuzzy])))
+        rows.append(
+            {"defuzz": mode, "points": n_jax, "points_per_s": n_jax / t, **load,
+             "skfuzzy_points": n_skfuzzy, "skfuzzy_points_per_s": sk_rate, "skfuzzy_load": sk_load,
+             "ratio": n_jax / t / sk_rate,
+             # skfuzzy's centroid integrates the sampled set piecewise linearly: close to ours.
+             "max_abs_difference_to_skfuzzy": float(np.max(np.abs(ours - np.array(sk))))}
+        )
+        print(f"  fuzzy {mode:8s}: jax {n_jax / t:12,.0f} points/s, skfuzzy {sk_rate:8,.0f}", flush=True)
+    return rows
+
+
+def part_compile(horizons, batch) -> list[dict]:
+    import jax
+
+    from jaxauv.closed_loop import _summarize_batch
+
+    rows = []
+    for mode in MODES:
+        for steps in horizons:
+            scenarios = ellipse_batch(mode, batch, steps)
+            start = time.perf_counter()
+            jax.jit(_summarize_batch).lower(scenarios).compile()  # a fresh jit: no cache
+            rows.append({"defuzz": mode, "steps": steps, "batch": batch,
+                         "compile_seconds": time.perf_counter() - start, "load": os.getloadavg()})
+            print(f"  compile {mode:8s} {steps:6d} steps: {rows[-1]['compile_seconds']:.2f} s", flush=True)
+    return rows
+
+
+def _gain_loss(scenarios, checkpoint=False):
+    """MSE averaged over the batch as a function of the initial gains (kp0, ki0, kd0)."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxauv.closed_loop import _summarize_batch
+
+    def loss(gains):
+        c = scenarios.controller
+        controller = dataclasses.replace(c, gains=dataclasses.replace(c.gains, **gains))
+        s = dataclasses.replace(scenarios, controller=controller)
+        return jnp.mean(_summarize_batch(s, checkpoint=checkpoint).mse)
+
+    g = scenarios.controller.gains
+    return jax.jit(loss), jax.jit(jax.value_and_grad(loss)), {"kp": g.kp, "ki": g.ki, "kd": g.kd}
+
+
+def part_gradient(batch, steps, repeats) -> list[dict]:
+    rows = []
+    for mode in MODES:
+        forward, vag, gains = _gain_loss(ellipse_batch(mode, batch, steps))
+        tf, lf = best_time(forward, gains, repeats=repeats)
+        tg, lg = best_time(vag, gains, repeats=repeats)
+        rows.append({"defuzz": mode, "batch": batch, "steps": steps, "forward_seconds": tf,
+                     "value_and_grad_seconds": tg, "ratio": tg / tf, "load_forward": lf,
+                     "load_value_and_grad": lg})
+        print(f"  value_and_grad/forward {mode:8s}: {tg / tf:.2f}", flush=True)
+    return rows
+
+
+def part_memory(batch, steps, checkpoint: bool, mode: str) -> dict:
+    """One gradient in this (fresh) process: peak RSS and XLA's own memory estimate."""
+    import jax
+
+    start_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    _, vag, gains = _gain_loss(ellipse_batch(mode, batch, steps), checkpoint=checkpoint)
+    compiled = vag.lower(gains).compile()
+    analysis = compiled.memory_analysis()
+    temp = getattr(analysis, "temp_size_in_bytes", 0)
+    # The machine is shared: run the gradient only where XLA's own estimate leaves room.
+    execute = temp < MEMORY_EXECUTE_LIMIT
+    seconds = None
+    if execute:
+        start = time.perf_counter()
+        jax.block_until_ready(compiled(gains))
+        seconds = time.perf_counter() - start
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
+    return {
+        "defuzz": mode, "batch": batch, "steps": steps, "checkpoint": checkpoint,
+        "executed": execute,
+        "peak_rss_mib": peak / 1024, "rss_before_mib": start_rss / 1024,
+        "xla_temp_mib": getattr(analysis, "temp_size_in_bytes", 0) / 2**20,
+        "xla_argument_mib": getattr(analysis, "argument_size_in_bytes", 0) / 2**20,
+        "seconds": seconds, "load": os.getloadavg(),
+    }
+
+
+# -- driver -------------------------------------------------------------------------------
+
+
+def _subprocess(args: list[str]) -> object:
+    out = subprocess.run(
+        [sys.executable, __file__, *args], check=True, capture_output=True, text=True
+    )
+    sys.stderr.write(out.stderr[-2000:] if out.returncode else "")
+    for line in out.stdout.splitlines():
+        if not line.startswith("RESULT "):
+            print(line, flush=True)
+    return json.loads(next(l for l in out.stdout.splitlines() if l.startswith("RESULT "))[7:])
+
+
+def _sizes(quick: bool) -> dict:
+    if quick:
+        return {"batches": [1, 64], "steps": 20, "numpy_steps": 3, "repeats": 1,
+                "fuzzy_points": 4096, "skfuzzy_points": 20, "horizons": [50, 100],
+                "grad_batch": 8, "grad_steps": 20, "mem_batch": 8, "mem_steps": 40}
+    return {"batches": [1, 64, 1024, 4096, 16384], "steps": 200, "numpy_steps": 20,
+            "repeats": 2, "fuzzy_points": 65536, "skfuzzy_points": 100,
+            "horizons": [1000, 10000], "grad_batch": 64, "grad_steps": 400,
+            "mem_batch": 256, "mem_steps": 4000}
+
+
+def table(results: dict) -> str:
+    lines = ["closed loop, realisation-steps/s (ellipse fuzzy PID)",
+             f"{'dtype':8s} {'defuzz':9s} {'B':>6s} {'jax':>12s} {'numpy':>10s} {'ratio':>7s}"]
+    numpy_rate = {(r["defuzz"], r["batch"]): r["realisation_steps_per_s"] for r in results["numpy"]}
+    for r in results["throughput"]:
+        np_rate = numpy_rate.get((r["defuzz"], r["batch"])) if r["dtype"] == "float64" else None
+        ratio = f"{r['realisation_steps_per_s'] / np_rate:7.0f}" if np_rate else ""
+        np_col = f"{np_rate:10,.0f}" if np_rate else ""
+        lines.append(f"{r['dtype']:8s} {r['defuzz']:9s} {r['batch']:6d} "
+                     f"{r['realisation_steps_per_s']:12,.0f} {np_col:>10s} {ratio}")
+    lines.append("fuzzy scheduler alone, points/s")
+    for r in results["fuzzy"]:
+        lines.append(f"  {r['defuzz']:9s} jax {r['points_per_s']:12,.0f}  skfuzzy "
+                     f"{r['skfuzzy_points_per_s']:8,.0f}  ratio {r['ratio']:,.0f}")
+    lines.append("compile time [s]")
+    for r in results["compile"]:
+        lines.append(f"  {r['defuzz']:9s} {r['steps']:6d} steps: {r['compile_seconds']:.2f}")
+    lines.append("value_and_grad / forward")
+    for r in results["gradient"]:
+        lines.append(f"  {r['defuzz']:9s} B={r['batch']} {r['steps']} steps: {r['ratio']:.2f}")
+    lines.append("gradient peak memory")
+    for r in results["memory"]:
+        rss = f"RSS {r['peak_rss_mib']:.0f} MiB" if r["executed"] else "not run (estimate too big)"
+        lines.append(f"  checkpoint={r['checkpoint']!s:5s} B={r['batch']} {r['steps']} steps: "
+                     f"{rss}, XLA temp {r['xla_temp_mib']:.0f} MiB")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help="tiny sizes: a smoke run")
+    p.add_argument("--out", type=Path, default=RESULTS)
+    p.add_argument("--part", help=argparse.SUPPRESS)  # internal: run one part in this process
+    p.add_argument("--x64", type=int, default=1, help=argparse.SUPPRESS)
+    p.add_argument("--checkpoint", type=int, default=0, help=argparse.SUPPRESS)
+    args = p.parse_args(argv)
+    _x64(bool(args.x64))
+    z = _sizes(args.quick)
+
+    if args.part == "throughput":
+        print("RESULT " + json.dumps(part_throughput(z["batches"], z["steps"], z["repeats"])))
+        return 0
+    if args.part == "memory":
+        result = part_memory(z["mem_batch"], z["mem_steps"], bool(args.checkpoint), "exact")
+        print("RESULT " + json.dumps(result))
+        return 0
+
+    quick = ["--quick"] if args.quick else []
+    results = {"machine": machine_info(), "load_start": os.getloadavg(), "sizes": z}
+    print("float64 throughput", flush=True)
+    results["throughput"] = part_throughput(z["batches"], z["steps"], z["repeats"])
+    print("float32 throughput (subprocess, x64 off)", flush=True)
+    results["throughput"] += _subprocess(["--part", "throughput", "--x64", "0", *quick])
+    print("NumPy baseline", flush=True)
+    results["numpy"] = part_numpy(z["batches"], z["numpy_steps"], max(1, z["repeats"] - 1))
+    print("fuzzy scheduler", flush=True)
+    results["fuzzy"] = part_fuzzy(z["fuzzy_points"], z["skfuzzy_points"], z["repeats"])
+    print("compile time", flush=True)
+    results["compile"] = part_compile(z["horizons"], 64)
+    print("value_and_grad", flush=True)
+    results["gradient"] = part_gradient(z["grad_batch"], z["grad_steps"], z["repeats"])
+    print("gradient memory (subprocesses)", flush=True)
+    results["memory"] = [
+        _subprocess(["--part", "memory", "--checkpoint", str(c), *quick]) for c in (0, 1)
+    ]
+    results["load_end"] = os.getloadavg()
+    text = table(results)
+    print(text)
+    results["table"] = text
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(results, indent=1) + "\n")
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
