@@ -141,6 +141,13 @@ def _params(spec: str | dict) -> PlantParams:
     return PlantParams.from_dict(values)
 
 
+def _rule_support(rules: np.ndarray) -> tuple | None:
+    """The (3, n, n) consequent table of one-hot ``rules`` as nested tuples, else ``None``."""
+    if not np.all((rules == 0) | (rules == 1)) or not np.all(rules.sum(axis=-1) == 1):
+        return None
+    return tuple(tuple(tuple(int(k) for k in row) for row in out) for out in rules.argmax(-1))
+
+
 def build_scenario(config: dict) -> Scenario:
     """A ``Scenario`` from a configuration laid out like a scenario file (SPEC §9).
 
@@ -173,6 +180,10 @@ def build_scenario(config: dict) -> Scenario:
             resolution=int(fz["resolution"]),
         )
         given = {k: _array(fz[k]) for k in FUZZY_PARAMETER_KEYS if k in fz}
+        if "rules" in given:
+            # The paper's static rule_support would ignore weights off its table: keep it only
+            # for a one-hot table (as its own support), go dense for soft rules.
+            given["rule_support"] = _rule_support(np.asarray(fz["rules"], dtype=float))
         if given:
             system = dataclasses.replace(system, **given)
         controller = FuzzyPIDController(

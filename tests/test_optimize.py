@@ -10,7 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from jaxauv.scenario import paper_config
+from jaxauv.fuzzy import paper_rule_indices
+from jaxauv.scenario import build_scenario, paper_config
 from jaxauv.scenario_file import dump_config, load_scenario, validate
 
 # --------------------------------------------------------------------------------------------
@@ -34,6 +35,16 @@ def test_fuzzy_parameter_keys_round_trip_through_a_file(tmp_path):
     np.testing.assert_array_equal(system.rules, rules)
     # Keys not given keep the paper's values.
     np.testing.assert_array_equal(system.output_centres[0], np.linspace(0.0, 3.0, 7))
+    # Soft rules need the dense engine: a static support would ignore weights off the table.
+    assert system.rule_support is None
+
+
+def test_one_hot_rules_keep_a_rule_support_of_their_own():
+    table = paper_rule_indices(7)
+    table[2, 0, 0] = 6  # one cell changed from the paper's table
+    system = build_scenario(_fuzzy_config(rules=np.eye(7)[table])).controller.system
+    assert system.rule_support is not None
+    np.testing.assert_array_equal(np.array(system.rule_support), table)
 
 
 EC_CENTRES = [-1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5]
