@@ -243,37 +243,20 @@ def firing_strengths(system: FuzzySystem, e: jax.Array, ec: jax.Array) -> jax.Ar
 
 def _set_strengths(system: FuzzySystem, activations: jax.Array) -> jax.Array:
     # W[o, j] = max_ab activation_ab * rules[o, a, b, j]; (..., 3, n).
-    if system.rule_support is not None:
-        n = activations.shape[-1]
-        act = [[activations[..., a, b] for b in range(n)] for a in range(n)]
-        return jnp.stack([jnp.stack(row, axis=-1) for row in _strength_lists(system, act)], -2)
-    weighted = activations[..., None, :, :, None] * system.rules
+    weighted = activations[..., None, :, :, None] * _supported_rules(system)
     return jnp.max(weighted, axis=(-3, -2))
 
 
-def _strength_lists(system: FuzzySystem, act: list) -> list:
-    """W[o][j] = max over rules of act[a][b] * rules[o, a, b, j], as nested lists of arrays.
-
-    ``act`` is the n x n nested list of rule activations (arrays of the inputs' shape). With a
-    ``rule_support`` each output set's max runs over the cells whose consequent it is (a
-    static segment-max); a set no rule names has W = 0, as in the dense max of products >= 0.
-    """
-    n = len(act)
-    support = system.rule_support
-    out = []
-    for o in range(3):
-        row = []
-        for j in range(n):
-            cells = [
-                (a, b)
-                for a in range(n)
-                for b in range(n)
-                if support is None or support[o][a][b] == j
-            ]
-            terms = [act[a][b] * system.rules[o, a, b, j] for a, b in cells]
-            row.append(functools.reduce(jnp.maximum, terms) if terms else jnp.zeros_like(act[0][0]))
-        out.append(row)
-    return out
+def _supported_rules(system: FuzzySystem) -> jax.Array:
+    """``rules`` with the weights off a static ``rule_support`` set to zero (SPEC: a rule names
+    one consequent set). A set that no rule names then has W = 0, as in the dense max of
+    products >= 0. Kept in array form: a set-by-set version ran the forward pass faster on a
+    CPU batch but made XLA's reverse-mode compile take minutes."""
+    if system.rule_support is None:
+        return system.rules
+    n = system.rules.shape[-1]
+    mask = np.asarray(system.rule_support)[..., None] == np.arange(n)  # (3, n, n, n), static
+    return jnp.where(mask, system.rules, 0.0)
 
 
 def output_set_strengths(system: FuzzySystem, e: jax.Array, ec: jax.Array) -> jax.Array:
@@ -472,105 +455,6 @@ def _centre_of_sets(system: FuzzySystem, activations: jax.Array) -> jax.Array:
     return _safe_ratio(num, den, _midpoint(system))
 
 
-# ---------------------------------------------------------------------------------------
-# Triangular sets, set by set
-#
-# The same inference as the array code above, written one fuzzy set at a time: every
-# intermediate is an array of the inputs' shape, so under ``vmap`` XLA sees only elementwise
-# ops on (batch,) arrays and fuses them into a few vectorised loops. The array form, whose
-# small trailing axes (7 sets, 5 knots) end up minor, ran 10x slower on a CPU batch of 4096.
-# Each expression mirrors its array counterpart op for op, so values and gradients agree
-# (ties included) up to rounding.
-
-
-def _triangle_grades(centres: jax.Array, x: jax.Array) -> list:
-    """``membership("triangular", centres, None, x)`` as a list of n arrays of x's shape."""
-    n = centres.shape[-1]
-    one = jnp.ones_like(x)
-    grades = []
-    for j in range(n):
-        c = centres[j]
-        rising = one if j == 0 else jnp.clip((x - centres[j - 1]) / (c - centres[j - 1]), 0.0, 1.0)
-        falling = (
-            one if j == n - 1 else jnp.clip((centres[j + 1] - x) / (centres[j + 1] - c), 0.0, 1.0)
-        )
-        grades.append(jnp.minimum(rising, falling))
-    return grades
-
-
-def _triangular_area_moment_sets(centres: jax.Array, universe: jax.Array, w: list):
-    """``_triangular_area_moment`` for one output: centres (n,), universe (2,), w a list of
-    n strengths; returns (area, moment) of the inputs' shape."""
-    n = len(w)
-    lo, hi = universe[0], universe[1]
-    w = [jnp.minimum(x, 1.0) for x in w]
-    area = moment = 0.0
-    for i in range(n - 1):
-        left, h = centres[i], centres[i + 1] - centres[i]
-        raw_lo, raw_hi = (lo - left) / h, (hi - left) / h
-        t_lo = jnp.where(raw_lo <= 0.0, 0.0, jnp.where(raw_lo <= 1.0, raw_lo, 1.0))
-        t_hi = jnp.where(raw_hi >= 1.0, 1.0, jnp.where(raw_hi >= 0.0, raw_hi, 0.0))
-        w_a, w_b = w[i], w[i + 1]
-        crossing = jnp.where(w_a <= w_b, jnp.minimum(w_a, 0.5), 1.0 - jnp.minimum(w_b, 0.5))
-        knots = [
-            jnp.zeros_like(w_a),
-            jnp.minimum(1.0 - w_a, crossing),
-            crossing,
-            jnp.maximum(w_b, crossing),
-            jnp.ones_like(w_a),
-        ]
-        knots = [jnp.clip(k, t_lo, t_hi) for k in knots]
-        f = [jnp.maximum(jnp.minimum(w_a, 1.0 - k), jnp.minimum(w_b, k)) for k in knots]
-        area_t = moment_t = 0.0
-        for q in range(4):
-            a, b, fa, fb = knots[q], knots[q + 1], f[q], f[q + 1]
-            dt = b - a
-            area_t = area_t + 0.5 * dt * (fa + fb)
-            moment_t = moment_t + dt / 6.0 * ((2 * a + b) * fa + (a + 2 * b) * fb)
-        area = area + h * area_t
-        moment = moment + h * (left * area_t + h * moment_t)
-    first, last = centres[0], centres[-1]
-    left_end = jnp.where(first <= hi, first, hi)
-    left_len = jnp.where(left_end >= lo, left_end - lo, 0.0)
-    right_start = jnp.where(last >= lo, last, lo)
-    right_len = jnp.where(right_start <= hi, hi - right_start, 0.0)
-    area = area + w[0] * left_len + w[-1] * right_len
-    moment = moment + w[0] * left_len * 0.5 * (lo + left_end) + w[-1] * right_len * 0.5 * (right_start + hi)
-    return area, moment
-
-
-def _infer_triangular(system: FuzzySystem, e: jax.Array, ec: jax.Array) -> jax.Array:
-    """``infer`` for the triangular family with the "centroid" or "exact" defuzzifier."""
-    n = _check_system(system)
-    e, ec = jnp.broadcast_arrays(jnp.asarray(e, dtype=float), jnp.asarray(ec, dtype=float))
-    universe = system.input_universe
-    e = jnp.clip(e, universe[0, 0], universe[0, 1])
-    ec = jnp.clip(ec, universe[1, 0], universe[1, 1])
-    mu_e = _triangle_grades(system.input_centres[0], e)
-    mu_ec = _triangle_grades(system.input_centres[1], ec)
-    tnorm = jnp.minimum if system.tnorm == "min" else jnp.multiply
-    act = [[tnorm(mu_e[a], mu_ec[b]) for b in range(n)] for a in range(n)]
-    strengths = _strength_lists(system, act)
-    midpoint = _midpoint(system)
-    out = []
-    if system.defuzz == "exact":
-        for o in range(3):
-            area, moment = _triangular_area_moment_sets(
-                system.output_centres[o], system.output_universe[o], strengths[o]
-            )
-            out.append(_safe_ratio(moment, area, midpoint[o]))
-    else:
-        y = _grid(system, system.resolution)  # (3, m)
-        grades = _output_membership(system, y)  # (3, m, n): depends on the system only
-        for o in range(3):
-            clipped = (jnp.minimum(strengths[o][j][..., None], grades[o, :, j]) for j in range(n))
-            mu = functools.reduce(jnp.maximum, clipped)  # (..., m)
-            out.append(
-                _safe_ratio(jnp.sum(mu * y[o], axis=-1), jnp.sum(mu, axis=-1), midpoint[o])
-            )
-    return jnp.stack(out, axis=-1)
-
-
 def infer(system: FuzzySystem, e: jax.Array, ec: jax.Array) -> jax.Array:
     """Gain increments (dkp, dki, dkd) for the error ``e`` and its change ``ec``.
 
@@ -602,8 +486,6 @@ def infer(system: FuzzySystem, e: jax.Array, ec: jax.Array) -> jax.Array:
     Returns:
         (..., 3) increments (dkp, dki, dkd).
     """
-    if system.family == "triangular" and system.defuzz in ("centroid", "exact"):
-        return _infer_triangular(system, e, ec)
     activations = firing_strengths(system, e, ec)
     if system.defuzz == "centre_of_sets":
         return _centre_of_sets(system, activations)
