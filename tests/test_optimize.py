@@ -7,9 +7,19 @@ the compiled programs are shared between tests through module-level fixtures.
 
 from __future__ import annotations
 
+import dataclasses
+
+import hypothesis.extra.numpy as hnp
+import hypothesis.strategies as st
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import tree_allclose
+from hypothesis import given, settings
 
+import optimize
+from jaxauv import cli, fuzzy
 from jaxauv.fuzzy import paper_rule_indices
 from jaxauv.scenario import build_scenario, paper_config
 from jaxauv.scenario_file import dump_config, load_scenario, validate
@@ -81,3 +91,261 @@ def test_gaussian_widths_are_accepted_and_must_be_positive():
     assert full["fuzzy"]["input_widths"] == widths
     with pytest.raises(ValueError, match="expected widths > 0"):
         validate(_fuzzy_config(family="gaussian", input_widths=[[0.05] * 7, [0.0] * 7]))
+
+
+# --------------------------------------------------------------------------------------------
+# Tuning. Every test below uses one scenario structure (name, horizon, batch size, smooth
+# fuzzy system), so the compiled loss-and-gradient and forward programs are shared.
+
+NAME = "optimize_test"
+DURATION = 10.0  # s: 200 samples
+B = 2
+ALL_TARGETS = "gains,scales,membership,rules,guidance"
+
+
+def _config() -> dict:
+    config = paper_config("tanh", "fuzzy")
+    # Gaussian sets, product t-norm and the centre-of-sets defuzzifier: smooth everywhere, so
+    # finite differences converge (the Mamdani modes are differentiable only almost everywhere).
+    config |= {"name": NAME, "duration": DURATION,
+               "fuzzy": {"family": "gaussian", "tnorm": "product", "defuzz": "centre_of_sets"}}
+    return validate(config)
+
+
+@pytest.fixture(scope="module")
+def base():
+    return build_scenario(_config())
+
+
+@pytest.fixture(scope="module")
+def setup(base):
+    return optimize.make_setup(base, ALL_TARGETS, optimize.Objective(), 7, validation_size=B)
+
+
+@pytest.fixture(scope="module")
+def batch(setup):
+    return setup.train_batch(0, B)
+
+
+def _generic_point(setup):
+    """The initial raw parameters, with every rule's consequent moved off its integer index:
+    the hat weights have kinks at integers, where central differences straddle two pieces."""
+    raw = setup.space.encode()
+    rules = np.asarray(raw["rules"])
+    raw["rules"] = jnp.asarray(np.where(rules < 6, rules + 0.3, rules - 0.3))
+    return raw
+
+
+@pytest.mark.parametrize("kind", ["gains", "scales", "membership", "rules", "guidance"])
+def test_objective_gradient_matches_central_differences(setup, batch, kind):
+    space = setup.space
+    mask = optimize.select_mask(space, kind)
+    trainable, frozen = optimize.partition(_generic_point(setup), mask)
+    objective = optimize.Objective()
+    loss, grad, info = optimize.loss_and_grad(trainable, frozen, mask, space, batch, objective)
+    assert not np.any(info["bad"]) and np.isfinite(float(loss))
+    rng = np.random.default_rng(0)
+    direction = {n: jnp.where(m, rng.standard_normal(m.shape), 0.0) for n, m in mask.items()}
+    norm = np.sqrt(sum(float(jnp.sum(d * d)) for d in direction.values()))
+    direction = {n: d / norm for n, d in direction.items()}
+    h = 1e-5  # raw units (a relative change of 1e-5 for log-scaled leaves)
+
+    def at(step):
+        moved = {n: trainable[n] + step * direction[n] for n in trainable}
+        return float(optimize.batch_losses(moved, frozen, mask, space, batch, objective)[0])
+
+    fd = (at(h) - at(-h)) / (2 * h)
+    analytic = sum(float(jnp.sum(grad[n] * direction[n])) for n in grad)
+    # Central differences in float64 over 200 samples: truncation O(h²) ~1e-10 and rounding
+    # ~1e-13·L/h ~1e-7 of the loss, both far below 1e-5 of a directional derivative of O(1).
+    assert abs(analytic - fd) <= 1e-5 * max(abs(fd), 1e-3 * float(loss)), (kind, analytic, fd)
+    # Frozen entries get exactly zero gradient.
+    for n, m in mask.items():
+        assert np.all(np.asarray(grad[n])[~np.asarray(m)] == 0.0), n
+
+
+finite_floats = st.floats(-1e300, 1e300, allow_nan=False, allow_infinity=False)
+# exp of a log-scaled leaf stays a positive finite float for |raw| < 709.
+log_floats = st.floats(-700.0, 700.0, allow_nan=False, allow_infinity=False)
+_decode = jax.jit(lambda space, raw, mask: space.decode(raw, mask))
+CONSTRAINED = ("input_centres", "output_centres", "input_widths", "output_widths", "rules")
+
+
+@settings(max_examples=30, deadline=None)
+@given(data=st.data())
+def test_decoded_parameters_are_valid_for_any_raw_values(setup, data):
+    """Any finite update of the raw parameters (any optimizer, any step) leaves centres
+    strictly ascending with the ends on the universe's ends, widths positive, rule weights
+    in [0, 1] summing to one, and positive leaves positive."""
+    space = setup.space
+    raw = space.encode()
+    mask = {n: jnp.ones(np.shape(m), bool) for n, m in setup.mask.items()}
+    for n in space.names:
+        elements = finite_floats if n in CONSTRAINED else log_floats
+        raw[n] = jnp.asarray(data.draw(hnp.arrays(np.float64, np.shape(raw[n]),
+                                                  elements=elements), label=n))
+    values = _decode(space, raw, mask)
+    for side, universe in (("input", fuzzy._PAPER_INPUT_UNIVERSE),
+                           ("output", fuzzy._PAPER_OUTPUT_UNIVERSE)):
+        centres = np.asarray(values[f"{side}_centres"])
+        assert np.all(np.diff(centres, axis=-1) > 0), centres  # strictly ascending
+        np.testing.assert_array_equal(centres[:, 0], np.array(universe)[:, 0])  # ends fixed
+        np.testing.assert_array_equal(centres[:, -1], np.array(universe)[:, 1])
+        widths = np.asarray(values[f"{side}_widths"])
+        assert np.all(np.isfinite(widths) & (widths > 0))
+    rules = np.asarray(values["rules"])
+    assert np.all((rules >= 0) & (rules <= 1))
+    np.testing.assert_allclose(rules.sum(-1), 1.0, rtol=1e-15)
+    for n in optimize.targets.POSITIVE_LEAVES:
+        value = np.asarray(values[n])
+        assert np.all(np.isfinite(value) & (value > 0)), (n, value)
+
+
+def test_frozen_and_untouched_leaves_decode_to_their_original_bits(setup):
+    space = setup.space
+    mask = optimize.select_mask(space, "kp0.psi")
+    values = space.decode(space.encode(), mask)
+    for n in space.names:
+        if n != "kp0":
+            np.testing.assert_array_equal(values[n], space.original[n])
+    np.testing.assert_array_equal(values["kp0"][:2], space.original["kp0"][:2])
+    np.testing.assert_allclose(values["kp0"][2], space.original["kp0"][2], rtol=1e-15)
+
+
+def test_softmax_rules_start_near_the_table_and_stay_weights(base):
+    space = optimize.ParameterSpace.of(base, rules="softmax")
+    mask = optimize.select_mask(space, "rules")
+    rules = np.asarray(space.decode(space.encode(), mask)["rules"])
+    table = np.asarray(space.original["rules"])
+    assert np.abs(rules - table).max() < 3e-3  # e^8 / (e^8 + 6) = 0.998 on the chosen set
+    np.testing.assert_allclose(rules.sum(-1), 1.0, rtol=1e-14)
+
+
+def test_targets_are_checked_by_name(setup):
+    with pytest.raises(ValueError, match="'kp' is not a tunable leaf"):
+        optimize.select_mask(setup.space, "kp")
+    with pytest.raises(ValueError, match="channels"):
+        optimize.select_mask(setup.space, "rules.psi")
+    mask = optimize.select_mask(setup.space, "kp0.psi,output_scale.u")
+    assert np.asarray(mask["kp0"]).tolist() == [False, False, True]
+    assert np.asarray(mask["output_scale"]).tolist() == [[True] * 3, [False] * 3, [False] * 3]
+    assert optimize.targets.count(mask) == 4
+
+
+class Interrupted(Exception):
+    """Stands in for a kill: raised from the callback after a row is logged."""
+
+
+def _tune(base, out, steps, stop_at=None, resume=False):
+    def callback(row):
+        if row["step"] == stop_at:
+            raise Interrupted
+
+    return optimize.tune(base, ALL_TARGETS, key=7, steps=steps, batch_size=B,
+                         validation_size=B, validation_every=2, out=out, resume=resume,
+                         callback=callback)
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(base, tmp_path_factory):
+    return _tune(base, tmp_path_factory.mktemp("uninterrupted"), steps=5)
+
+
+def test_resume_gives_the_losses_of_an_uninterrupted_run(base, uninterrupted, tmp_path):
+    with pytest.raises(Interrupted):
+        _tune(base, tmp_path, steps=5, stop_at=3)
+    # The last checkpoint is at step 2: the kill lost one step, at most validation_every.
+    _, meta = optimize.checkpoint.load(tmp_path / "checkpoint.npz", {})
+    assert meta["state"]["step"] == 2
+    resumed = _tune(base, tmp_path, steps=5, resume=True)
+    keys = ("step", "train_loss", "train_failures", "grad_norm", "val_loss", "val_mse")
+    strip = lambda log: [{k: r.get(k) for k in keys} for r in log]  # noqa: E731
+    assert strip(resumed.log) == strip(uninterrupted.log)  # bit for bit, not just 1e-12
+    assert [r["step"] for r in resumed.log] == [0, 1, 2, 3, 4, 5]
+    for n in uninterrupted.final_raw:
+        np.testing.assert_array_equal(resumed.final_raw[n], uninterrupted.final_raw[n])
+    assert resumed.best_step == uninterrupted.best_step
+    # The training loss moved: the test would notice a resume that replayed nothing.
+    assert len(set(uninterrupted.train_losses)) == 5
+    # log.csv holds every row.
+    rows = (tmp_path / "log.csv").read_text().splitlines()
+    assert rows[0].startswith("step,train_loss") and len(rows) == 7
+
+
+def test_a_nan_producing_member_does_not_poison_the_update(setup, batch):
+    """An overflowing member: differentiating jnp.where(diverged, penalty, mse) of it alone
+    gives NaN (checked when this test was written), since the loop's own where() leaves 0·∞
+    in the backward pass; loss_and_grad must mask its gradient, not just its loss."""
+    space, mask = setup.space, setup.mask
+    trainable, frozen = optimize.partition(space.encode(), mask)
+    objective = optimize.Objective()  # penalty 100
+    # Member 1 starts with an absurd pitch rate: its state overflows to inf/NaN in one step.
+    bad = dataclasses.replace(batch, initial_state=batch.initial_state.at[1, 8].set(1e300))
+    twin = jax.tree_util.tree_map(lambda x: jnp.stack([x[0], x[0]]), batch)
+    loss, grad, info = optimize.loss_and_grad(trainable, frozen, mask, space, bad, objective)
+    loss_ok, grad_ok, _ = optimize.loss_and_grad(trainable, frozen, mask, space, twin, objective)
+    assert np.asarray(info["bad"]).tolist() == [False, True]
+    np.testing.assert_allclose(float(loss), 0.5 * (float(loss_ok) + 100.0), rtol=1e-12)
+    for n in grad:
+        assert np.all(np.isfinite(np.asarray(grad[n]))), n
+        # The bad member is masked out: what is left is the good member's share of the mean.
+        np.testing.assert_allclose(grad[n], 0.5 * np.asarray(grad_ok[n]), rtol=1e-12, atol=0)
+    optimizer = optimize.default_optimizer()
+    updates, _ = optimizer.update(grad, optimizer.init(trainable), trainable)
+    assert all(np.all(np.isfinite(np.asarray(u))) for u in updates.values())
+    assert max(float(jnp.abs(u).max()) for u in updates.values()) > 0
+    # The forward objective (validation, derivative-free tuner) counts it as the penalty too.
+    value, info = optimize.batch_losses(trainable, frozen, mask, space, bad, objective)
+    assert np.isfinite(float(value)) and float(info["loss"][1]) == 100.0
+
+
+def test_tuned_toml_round_trips_through_load_scenario(uninterrupted, tmp_path):
+    path = tmp_path / "tuned.toml"
+    optimize.save_tuned(_config(), uninterrupted.values(), path)
+    loaded = load_scenario(path)
+    tuned = uninterrupted.scenario()
+    for part in ("controller", "guidance"):
+        assert tree_allclose(getattr(loaded, part), getattr(tuned, part), rtol=0), part
+    # The tuned rules are soft, so the file's scenario uses the dense rule engine.
+    assert loaded.controller.system.rule_support is None
+    assert np.abs(np.asarray(loaded.controller.system.rules) - np.asarray(
+        uninterrupted.setup.space.original["rules"])).max() > 0
+
+
+def test_truncated_segments_leave_the_forward_run_unchanged(base):
+    full = optimize.objective.run_summary(base, checkpoint=False)
+    cut = optimize.objective.run_summary(base, checkpoint=False, segment=50)
+    assert tree_allclose(full, cut, rtol=1e-12)
+    with pytest.raises(ValueError, match="divisor"):
+        optimize.objective.run_summary(base, segment=7)
+
+
+def test_evolution_strategy_spends_its_budget_and_validates(base):
+    result = optimize.evolution_strategy(base, "gains", key=7, budget=16, population=4,
+                                         realisations=B, validation_size=B)
+    assert [r["realisation_runs"] for r in result.log] == [0, 8, 16]
+    assert result.log[-1]["val_loss"] is not None and np.isfinite(result.best_validation)
+    # Same key, same validation realisations as the gradient tuner.
+    assert result.log[0]["val_loss"] == optimize.tune(
+        base, "gains", key=7, steps=0, batch_size=B, validation_size=B
+    ).log[0]["val_loss"]
+
+
+def test_cli_tune_writes_a_loadable_tuned_toml_and_resumes(tmp_path):
+    scenario_file = tmp_path / "scenario.toml"
+    scenario_file.write_text(dump_config(_config()))
+    out = tmp_path / "run"
+    args = ["tune", str(scenario_file), "--targets", "gains,scales,membership,rules",
+            "--steps", "2", "--batch", str(B), "--validation-size", str(B),
+            "--validate-every", "1", "--seed", "7", "--out", str(out)]
+    assert cli.main(args) == 0
+    for name in ("tuned.toml", "log.csv", "checkpoint.npz", "summary.json", "loss.png",
+                 "membership.png", "surfaces.png", "mc_histogram.png"):
+        assert (out / name).stat().st_size > 0, name
+    tuned = load_scenario(out / "tuned.toml")
+    assert tuned.name == f"{NAME}_tuned"
+    original = build_scenario(_config()).controller.gains.kp
+    assert not np.array_equal(tuned.controller.gains.kp, original)
+    assert cli.main(args) == 2  # an existing run is not overwritten without --resume
+    assert cli.main([*args[:5], "3", *args[6:], "--resume"]) == 0
+    assert len((out / "log.csv").read_text().splitlines()) == 1 + 4  # header, steps 0..3

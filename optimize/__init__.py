@@ -1,0 +1,27 @@
+"""optimize: gradient-based tuning of the jaxauv fuzzy PID (issue 5).
+
+Tunes what the paper tuned by hand — initial gains, fuzzy input/output scales, membership
+functions, rule consequents, guidance gains — by gradients through the whole closed loop,
+on batches of Monte Carlo realisations, with held-out validation, atomic checkpoints and
+exact resume; and a derivative-free baseline at the same simulation budget. Depends on
+``jaxauv``; ``jaxauv`` never imports it. The public API is what this module re-exports.
+"""
+
+from optimize.derivative_free import evolution_strategy as evolution_strategy
+from optimize.export import save_tuned as save_tuned
+from optimize.export import tuned_config as tuned_config
+from optimize.objective import Objective as Objective
+from optimize.objective import batch_losses as batch_losses
+from optimize.objective import loss_and_grad as loss_and_grad
+from optimize.objective import truncated_rollout as truncated_rollout
+from optimize.targets import GROUPS as GROUPS
+from optimize.targets import ParameterSpace as ParameterSpace
+from optimize.targets import combine as combine
+from optimize.targets import partition as partition
+from optimize.targets import select_mask as select_mask
+from optimize.training import TuneResult as TuneResult
+from optimize.training import default_optimizer as default_optimizer
+from optimize.training import make_setup as make_setup
+from optimize.training import stream_key as stream_key
+from optimize.training import tune as tune
+from optimize.training import with_duration as with_duration

@@ -1,0 +1,211 @@
+"""``jaxauv tune SCENARIO.toml --targets … --steps N --out DIR [--resume]``.
+
+Plugged into the ``jaxauv`` command line through the ``jaxauv.commands`` entry point
+(``pyproject.toml``), so ``jaxauv`` never imports this package. Writes into ``DIR``:
+
+- ``tuned.toml``: the scenario file with the best-validation tuned values (loadable by
+  ``jaxauv simulate``);
+- ``log.csv``: one row per step (training loss, failures, gradient norm; validation loss,
+  MSE, MAE and failure rate every k steps; realisation runs; elapsed time);
+- ``checkpoint.npz``: parameters, optimizer state, key and log, rewritten atomically every k
+  steps (``--resume`` continues from it);
+- ``summary.json``: validation metrics before and after, best step, settings;
+- ``loss.png``, ``membership.png``, ``surfaces.png`` (fuzzy PID only), ``mc_histogram.png``.
+
+The uncertainty of training and validation realisations is the scenario file's
+``[montecarlo]`` table (``jaxauv.uncertainty.spec_from_table``), or the documented default.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import pathlib
+
+import numpy as np
+
+from jaxauv.cli import CommandError, load_config_file, prepare_output_dir
+from jaxauv.controllers import FuzzyPIDController
+from jaxauv.fuzzy import DEFUZZ_METHODS
+from jaxauv.scenario import build_scenario
+from optimize.targets import GROUPS, RULE_MODES
+
+FIGURES = ("loss", "membership", "surfaces", "mc_histogram")
+
+
+def register(subparsers) -> None:
+    """Add the ``tune`` subcommand (the ``jaxauv.commands`` entry point)."""
+    p = subparsers.add_parser(
+        "tune",
+        help="tune gains, scales, membership functions and rules by gradients through the loop",
+        description="Tune a scenario's controller by gradient descent on a Monte Carlo "
+        "objective (mean MSE over training realisations), validating on unseen realisations "
+        "every k steps; writes tuned.toml, log.csv, checkpoint.npz, summary.json and figures.",
+    )
+    p.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file to tune")
+    p.add_argument("--targets", default="gains", metavar="LIST",
+                   help=f"comma-separated groups ({', '.join(GROUPS)}) or leaves (kp0, "
+                   "output_scale, input_centres, delta_y, ...; per channel: kp0.psi); "
+                   "default: gains")
+    p.add_argument("--steps", type=int, default=100, metavar="N", help="optimizer steps")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run checkpointed in DIR (same settings; --steps may grow)")
+    p.add_argument("--batch", type=int, default=16, metavar="B",
+                   help="training realisations per step (default 16)")
+    p.add_argument("--lr", type=float, default=0.05,
+                   help="Adam learning rate on the raw (mostly log-scale) parameters")
+    p.add_argument("--seed", type=int, help="PRNG seed (default: [montecarlo] seed, else 0)")
+    p.add_argument("--train-duration", type=float, metavar="S",
+                   help="training horizon [s] (default: the scenario's duration)")
+    p.add_argument("--validation-duration", type=float, metavar="S",
+                   help="validation horizon [s] (default: the scenario's duration)")
+    p.add_argument("--validation-size", type=int, default=256, metavar="N",
+                   help="validation realisations (default 256)")
+    p.add_argument("--validate-every", type=int, default=10, metavar="K",
+                   help="validate, keep the best and checkpoint every K steps (default 10)")
+    p.add_argument("--defuzz", choices=("scenario", *DEFUZZ_METHODS), default="scenario",
+                   help="defuzzifier to tune with: the scenario's (default), the Mamdani "
+                   "'centroid'/'exact' (gradients a.e.), or the smooth 'centre_of_sets'")
+    p.add_argument("--rules", choices=RULE_MODES, default="value",
+                   help="rule encoding: one continuous consequent per rule (value) or "
+                   "softmax weights over the output sets")
+    p.add_argument("--mse", type=float, default=1.0, help="objective weight of MSE")
+    p.add_argument("--mae", type=float, default=0.0, help="objective weight of MAE")
+    p.add_argument("--effort", type=float, default=0.0,
+                   help="objective weight of the mean squared torque")
+    p.add_argument("--cvar", type=float, metavar="ALPHA",
+                   help="blend in the mean of the worst ALPHA fraction of the batch")
+    p.add_argument("--cvar-weight", type=float, default=0.5, metavar="W")
+    p.add_argument("--penalty", type=float, default=100.0,
+                   help="loss of a diverged realisation (default 100)")
+    p.add_argument("--segment", type=int, metavar="L",
+                   help="truncate the gradient every L samples (default: full gradient)")
+    p.add_argument("--no-checkpoint", action="store_true",
+                   help="do not rematerialise samples in the backward pass (more memory)")
+    p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.set_defaults(func=run)
+
+
+def _check_arguments(args: argparse.Namespace) -> None:
+    positive_ints = {"--steps": args.steps, "--batch": args.batch,
+                     "--validation-size": args.validation_size,
+                     "--validate-every": args.validate_every}
+    for name, value in positive_ints.items():
+        if value < (0 if name == "--steps" else 1):
+            raise CommandError(f"{name} is {value!r}; expected a positive integer")
+    for name in ("lr", "train_duration", "validation_duration"):
+        value = getattr(args, name)
+        if value is not None and not (math.isfinite(value) and value > 0):
+            flag = "--" + name.replace("_", "-")
+            raise CommandError(f"{flag} is {value!r}; expected a number > 0")
+    if args.segment is not None and args.segment < 1:
+        raise CommandError(f"--segment is {args.segment!r}; expected a positive integer")
+
+
+def run(args: argparse.Namespace) -> int:
+    """``jaxauv tune``: tune, then write tuned.toml, log.csv, summary.json and figures."""
+    import optimize
+    from jaxauv.uncertainty import spec_from_table
+
+    _check_arguments(args)
+    config = load_config_file(args.scenario)
+    scenario = build_scenario(config)
+    out = prepare_output_dir(args.out)
+    checkpoint_file = out / optimize.training.CHECKPOINT_FILE
+    if checkpoint_file.exists() and not args.resume:
+        raise CommandError(f"{checkpoint_file} exists: pass --resume to continue that run, or "
+                           "choose another --out")
+    montecarlo = config.get("montecarlo")
+    seed = args.seed if args.seed is not None else int((montecarlo or {}).get("seed", 0))
+    defuzz = None if args.defuzz == "scenario" else args.defuzz
+    try:
+        objective = optimize.Objective(
+            mse=args.mse, mae=args.mae, control_effort=args.effort, cvar_fraction=args.cvar,
+            cvar_weight=args.cvar_weight, divergence_penalty=args.penalty,
+        )
+        result = optimize.tune(
+            scenario, args.targets, objective, optimize.default_optimizer(args.lr), seed,
+            steps=args.steps, batch_size=args.batch,
+            uncertainty=spec_from_table(montecarlo, scenario),
+            train_duration=args.train_duration, validation_duration=args.validation_duration,
+            validation_size=args.validation_size, validation_every=args.validate_every,
+            defuzz=defuzz, rules=args.rules, checkpoint=not args.no_checkpoint,
+            segment=args.segment, out=out, resume=args.resume, progress=True,
+        )
+    except ValueError as err:
+        raise CommandError(str(err)) from None
+
+    base = result.setup.base
+    tuned_defuzz = getattr(getattr(base.controller, "system", None), "defuzz", None)
+    before, after = (optimize.training.validation_row(r) for r in
+                     (result.validation_before, result.validation_best))
+    header = (
+        f"Tuned by `jaxauv tune {args.scenario} --targets {args.targets} --steps {args.steps}`"
+        f"\nbest validation step {result.best_step}: validation loss "
+        f"{before['val_loss']:.6g} -> {after['val_loss']:.6g}, MSE {before['val_mse']:.6g} -> "
+        f"{after['val_mse']:.6g} m^2, failure rate {before['val_failure_rate']:.3g} -> "
+        f"{after['val_failure_rate']:.3g} ({args.validation_size} validation realisations)"
+    )
+    optimize.save_tuned(config, result.values(), out / "tuned.toml",
+                        defuzz=tuned_defuzz if defuzz is not None else None, header=header)
+    summary = {
+        "scenario": str(args.scenario),
+        "targets": {k: v for k, v in result.setup.targets.items()},
+        "tuned_entries": optimize.targets.count(result.setup.mask),
+        "steps": args.steps,
+        "batch": args.batch,
+        "best_step": result.best_step,
+        "validation_size": args.validation_size,
+        "before": before,
+        "after": after,
+        "defuzz": tuned_defuzz,
+        "seed": seed,
+    }
+    (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2) + "\n",
+                                      encoding="utf-8")
+    if not args.no_plots:
+        write_figures(out, result)
+    print(f"tuned {args.targets} of {scenario.name}: best validation step {result.best_step}")
+    print(f"  validation loss {before['val_loss']:.4g} -> {after['val_loss']:.4g}   "
+          f"MSE {before['val_mse']:.4g} -> {after['val_mse']:.4g} m^2   failures "
+          f"{before['val_failure_rate']:.1%} -> {after['val_failure_rate']:.1%}")
+    print(f"  wrote tuned.toml, log.csv, checkpoint.npz, summary.json to {out}")
+    return 0
+
+
+def write_figures(out: pathlib.Path, result) -> list[pathlib.Path]:
+    """loss.png, mc_histogram.png and, for a fuzzy PID, membership.png and surfaces.png."""
+    from jaxauv.plots import save
+    from optimize import plots
+
+    paths = []
+    figures = {
+        "loss": lambda: plots.loss_curves({"gradient": result.log}),
+        "mc_histogram": lambda: plots.mse_histograms(
+            {"before": result.validation_before, "after": result.validation_best},
+            title="Validation MSE before and after tuning",
+        ),
+    }
+    if isinstance(result.setup.base.controller, FuzzyPIDController):
+        before = result.setup.base.controller.system
+        after = result.scenario().controller.system
+        figures["membership"] = lambda: plots.membership_functions(before, after)
+        figures["surfaces"] = lambda: plots.control_surfaces(before, after)
+    for name in FIGURES:
+        if name in figures:
+            path = out / f"{name}.png"
+            save(figures[name](), path)
+            paths.append(path)
+    return paths
+
+
+def _json_safe(x):
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(x) else None
+    return x

@@ -1,0 +1,245 @@
+"""The tuning objective over a batch of realisations, and its gradient.
+
+A member's loss is a weighted sum of its run statistics (``jaxauv.RunSummary``: MSE [m²],
+MAE [m], control effort = mean ‖τ‖²) accumulated inside the loop; a member that diverged
+(or whose loss or gradient is not finite) counts as the constant ``divergence_penalty`` and
+contributes no gradient. The batch loss is the mean over members, optionally blended with a
+CVaR: the mean of the worst ⌈α·B⌉ member losses.
+
+Why per-member gradients: a diverged run is frozen at its last valid state by ``jnp.where``
+inside the loop, but the backward pass still multiplies a zero cotangent by the non-finite
+partial derivatives of the step that failed, and 0·∞ = NaN. Masking the loss is not enough;
+each member's gradient is computed (``vmap`` of ``value_and_grad``) and replaced by zero with
+``jnp.where`` (not multiplied by zero) where the member is bad, and only then averaged. The
+batch gradient is then Σᵢ wᵢ ∇ℓᵢ with wᵢ the (sub)gradient weights of mean and CVaR.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+
+from jaxauv.closed_loop import (
+    _initial_carry,
+    _sample_step,
+    rollout,
+    summary_of,
+)
+from jaxauv.scenario import Scenario
+from optimize.targets import combine, with_values
+
+
+@dataclasses.dataclass(frozen=True)
+class Objective:
+    """What tuning minimises (hashable: a static argument of the compiled programs).
+
+    Args:
+        mse: weight of a member's MSE [1/m²].
+        mae: weight of its MAE [1/m].
+        control_effort: weight of its mean ‖τ‖² [1/(N² or N²m²)]; ‖τ‖ is ~10³, so weights
+            around 1e-7 make it comparable to the MSE.
+        cvar_fraction: α in (0, 1]: also average the worst ⌈α·B⌉ member losses; ``None``: off.
+        cvar_weight: with ``cvar_fraction``, loss = (1 − w)·mean + w·CVaR.
+        divergence_penalty: the loss of a diverged member (in the units of the loss); it
+            should exceed any converged member's loss.
+    """
+
+    mse: float = 1.0
+    mae: float = 0.0
+    control_effort: float = 0.0
+    cvar_fraction: float | None = None
+    cvar_weight: float = 0.5
+    divergence_penalty: float = 100.0
+
+    def __post_init__(self) -> None:
+        for name in ("mse", "mae", "control_effort", "divergence_penalty", "cvar_weight"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"Objective.{name} is {value!r}; expected a finite number >= 0")
+        if self.mse == self.mae == self.control_effort == 0:
+            raise ValueError("Objective weighs nothing: mse, mae and control_effort are all 0")
+        if self.cvar_fraction is not None and not 0 < self.cvar_fraction <= 1:
+            raise ValueError(f"Objective.cvar_fraction is {self.cvar_fraction!r}; "
+                             "expected a fraction in (0, 1] or None")
+        if not self.cvar_weight <= 1:
+            raise ValueError(f"Objective.cvar_weight is {self.cvar_weight!r}; expected <= 1")
+
+    def member_loss(self, summary) -> tuple[jax.Array, jax.Array]:
+        """(loss, bad) of one run's ``RunSummary``: the penalty where it diverged."""
+        bad = summary.status.diverged
+        stats = (summary.mse, summary.mae, summary.control_effort)
+        # Inner where: the statistics are NaN for a diverged run, and jnp.where's gradient
+        # with respect to a NaN branch it did not pick is still NaN times zero.
+        safe = [jnp.where(bad, 0.0, x) for x in stats]
+        loss = self.mse * safe[0] + self.mae * safe[1] + self.control_effort * safe[2]
+        bad = bad | ~jnp.isfinite(loss)
+        return jnp.where(bad, self.divergence_penalty, loss), bad
+
+    def weights(self, losses: jax.Array) -> jax.Array:
+        """Weights wᵢ (summing to 1) with batch loss = Σ wᵢ ℓᵢ; also the gradient's weights."""
+        n = losses.shape[0]
+        mean = jnp.full(n, 1.0 / n, losses.dtype)
+        if self.cvar_fraction is None:
+            return mean
+        k = max(1, math.ceil(self.cvar_fraction * n))
+        # The worst k members; ties broken by index, so the weights are deterministic.
+        _, worst = jax.lax.top_k(losses, k)
+        cvar = jnp.zeros(n, losses.dtype).at[worst].set(1.0 / k)
+        return (1.0 - self.cvar_weight) * mean + self.cvar_weight * cvar
+
+    def aggregate(self, losses: jax.Array) -> jax.Array:
+        """The batch loss of member losses (B,)."""
+        return jnp.sum(jax.lax.stop_gradient(self.weights(losses)) * losses)
+
+
+# --------------------------------------------------------------------------------------------
+# One member's run
+
+
+def truncated_rollout(scenario: Scenario, segment: int, checkpoint: bool = True):
+    """The closed loop with the gradient cut every ``segment`` samples (truncated BPTT).
+
+    Runs the loop's own sample step (``jaxauv.closed_loop``) in ``n / segment`` segments;
+    between segments the vehicle state, path parameter and controller memory pass through
+    ``lax.stop_gradient``, so a sample's error is differentiated back to the start of its
+    segment only. The in-loop statistics are summed over the whole run as usual. This is a
+    second driver of the same step because ``rollout`` offers no hook to cut the gradient
+    between samples; ``segment`` must divide the run's sample count.
+
+    Returns the final ``LoopCarry`` (``jaxauv.closed_loop.summary_of`` turns it into the
+    ``RunSummary``).
+    """
+    n = scenario.n_samples
+    if segment < 1 or n % segment:
+        raise ValueError(f"segment is {segment!r} samples; expected a divisor of the run's "
+                         f"{n} samples")
+    ks = jnp.arange(n, dtype=jnp.int32).reshape(n // segment, segment)
+    held = scenario.disturbance.sequence(n, scenario.control_period)
+    held = jax.tree_util.tree_map(lambda x: x.reshape(n // segment, segment, *x.shape[1:]), held)
+
+    def sample(carry, inputs):
+        carry, _ = _sample_step(scenario, carry, inputs)
+        return carry, None
+
+    if checkpoint:
+        sample = jax.checkpoint(sample)
+
+    def run_segment(carry, inputs):
+        cut = jax.lax.stop_gradient
+        carry = carry._replace(
+            X=cut(carry.X), s=cut(carry.s), memory=jax.tree_util.tree_map(cut, carry.memory)
+        )
+        carry, _ = jax.lax.scan(sample, carry, inputs)
+        return carry, None
+
+    carry, _ = jax.lax.scan(run_segment, _initial_carry(scenario), (ks, held))
+    return carry
+
+
+def run_summary(scenario: Scenario, checkpoint: bool = True, segment: int | None = None):
+    """``RunSummary`` of one run, statistics only (checkpointed; optionally truncated)."""
+    if segment is None:
+        carry, _ = rollout(scenario, record=False, checkpoint=checkpoint)
+    else:
+        carry = truncated_rollout(scenario, segment, checkpoint)
+    return summary_of(scenario, carry)
+
+
+def _member(values, scenario, objective, checkpoint, segment):
+    """(loss, aux) of one realisation with the tunable leaves set to ``values``."""
+    summary = run_summary(with_values(scenario, values), checkpoint, segment)
+    loss, bad = objective.member_loss(summary)
+    return loss, (bad, summary.mse, summary.mae, summary.control_effort)
+
+
+# --------------------------------------------------------------------------------------------
+# Batch loss and gradient
+
+
+def loss_and_grad(trainable, frozen, mask, space, batch, objective: Objective,
+                  checkpoint: bool = True, segment: int | None = None):
+    """Batch loss and its gradient with respect to ``trainable``.
+
+    Args:
+        trainable, frozen, mask: raw parameters split by ``optimize.targets.partition``.
+        space: the ``ParameterSpace`` they encode.
+        batch: a batched ``Scenario`` (leading axis B), e.g. ``jaxauv.sample_scenarios``.
+        objective: the ``Objective``.
+        checkpoint: rematerialise each sample in the backward pass.
+        segment: cut the gradient every ``segment`` samples (``truncated_rollout``).
+
+    Returns:
+        ``(loss, grad, info)``: the batch loss (finite), the gradient (a dict like
+        ``trainable``; zero at frozen entries; bad members contribute nothing) and ``info``
+        with per-member ``loss``, ``bad``, ``mse``, ``mae``, ``control_effort`` (B,).
+    """
+    # One call signature, so that every caller hits the same compiled program (jit's cache
+    # tells a static argument passed by keyword from one passed by position).
+    return _loss_and_grad(trainable, frozen, mask, space, batch, objective, checkpoint, segment)
+
+
+@functools.partial(jax.jit, static_argnums=(5, 6, 7))
+def _loss_and_grad(trainable, frozen, mask, space, batch, objective, checkpoint, segment):
+    # Decode once, then differentiate each member with respect to the decoded values and
+    # pull the weighted sum back through the decoding: the same gradient as differentiating
+    # through the decoding per member, for one decoding's cost.
+    values, pullback = jax.vjp(
+        lambda t: space.decode(combine(t, frozen, mask), mask), trainable
+    )
+    member = functools.partial(_member, objective=objective, checkpoint=checkpoint,
+                               segment=segment)
+    (losses, (bad, mse, mae, effort)), grads = jax.vmap(
+        jax.value_and_grad(member, has_aux=True), in_axes=(None, 0)
+    )(values, batch)
+    finite = jnp.stack(
+        [jnp.all(jnp.isfinite(g), axis=tuple(range(1, g.ndim))) for g in grads.values()]
+    ).all(axis=0)
+    bad = bad | ~finite
+    losses = jnp.where(bad, objective.divergence_penalty, losses)
+    w = objective.weights(losses)
+    weighted = {
+        n: jnp.tensordot(w, jnp.where(bad.reshape((-1,) + (1,) * (g.ndim - 1)), 0.0, g), axes=1)
+        for n, g in grads.items()
+    }
+    (grad,) = pullback(weighted)
+    info = {"loss": losses, "bad": bad, "mse": mse, "mae": mae, "control_effort": effort}
+    return jnp.sum(w * losses), grad, info
+
+
+def _batch_losses(trainable, frozen, mask, space, batch, objective: Objective):
+    values = space.decode(combine(trainable, frozen, mask), mask)
+    member = functools.partial(_member, objective=objective, checkpoint=False, segment=None)
+    losses, (bad, mse, mae, effort) = jax.vmap(member, in_axes=(None, 0))(values, batch)
+    info = {"loss": losses, "bad": bad, "mse": mse, "mae": mae, "control_effort": effort}
+    return objective.aggregate(losses), info
+
+
+_batch_losses_jit = jax.jit(_batch_losses, static_argnums=5)
+
+
+def batch_losses(trainable, frozen, mask, space, batch, objective: Objective):
+    """Forward only: the batch loss and per-member ``info`` (see ``loss_and_grad``).
+
+    For validation and the derivative-free tuner: nothing is differentiated, so nothing is
+    checkpointed.
+    """
+    return _batch_losses_jit(trainable, frozen, mask, space, batch, objective)
+
+
+def population_losses(population, frozen, mask, space, batch, objective: Objective):
+    """Forward only, for P candidates (leading axis of every ``population`` leaf) on one batch:
+    batch losses (P,), per-member losses (P, B) and ``bad`` flags (P, B)."""
+    return _population_losses(population, frozen, mask, space, batch, objective)
+
+
+@functools.partial(jax.jit, static_argnums=5)
+def _population_losses(population, frozen, mask, space, batch, objective):
+    def one(trainable):
+        loss, info = _batch_losses(trainable, frozen, mask, space, batch, objective)
+        return loss, info["loss"], info["bad"]
+
+    return jax.vmap(one)(population)

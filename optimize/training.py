@@ -1,0 +1,497 @@
+"""Gradient-based tuning with held-out validation, checkpoints and exact resume.
+
+``tune`` minimises an ``Objective`` over fresh batches of training realisations drawn from the
+Monte Carlo uncertainty models (``jaxauv.uncertainty``), with any optax optimizer. Training
+and validation realisations come from disjoint keys (``fold_in(key, 0)`` and
+``fold_in(key, 1)``); training batch t is realisations ``t·B … (t+1)·B − 1`` of the training
+stream, so a batch depends only on the key and the step, never on what ran before: that is
+what makes a resumed run give exactly the losses of an uninterrupted one.
+
+Every ``validation_every`` steps (and before the first) the validation objective is computed on
+``validation_size`` fixed unseen realisations, logged, and the best parameters kept; then the
+parameters, optimizer state, best parameters, key and log are written atomically to
+``out/checkpoint.npz`` (and ``out/log.csv``), so a killed run loses at most
+``validation_every`` steps.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import math
+import pathlib
+import sys
+import time
+from collections.abc import Callable, Iterable, Mapping
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from jaxauv.controllers import FuzzyPIDController
+from jaxauv.scenario import Scenario
+from jaxauv.uncertainty import UncertaintySpec, as_key, default_uncertainty, sample_scenarios
+from optimize import checkpoint as ckpt
+from optimize.objective import Objective, batch_losses, loss_and_grad
+from optimize.targets import (
+    ParameterSpace,
+    combine,
+    count,
+    expand_targets,
+    partition,
+    select_mask,
+    tuned_leaves,
+)
+
+TRAIN_STREAM, VALIDATION_STREAM, TEST_STREAM = 0, 1, 2
+CHECKPOINT_FILE = "checkpoint.npz"
+LOG_FILE = "log.csv"
+LOG_FIELDS = (
+    "step", "train_loss", "train_failures", "grad_norm", "val_loss", "val_mse", "val_mae",
+    "val_failure_rate", "realisation_runs", "elapsed_s",
+)
+VALIDATION_FIELDS = ("loss", "bad", "mse", "mae", "control_effort")  # per member, (N,)
+
+
+def _validation_template(n: int) -> dict:
+    """Arrays of a validation result (``validate``), for loading a checkpoint."""
+    out = {k: np.zeros(n, bool if k == "bad" else float) for k in VALIDATION_FIELDS}
+    out["batch_loss"] = np.zeros((), float)
+    return out
+
+
+def default_optimizer(learning_rate: float = 0.05, max_consecutive_errors: int = 5):
+    """Adam on the raw parameters with global-norm clipping, skipping non-finite updates.
+
+    The raw parameters are mostly logarithms, so ``learning_rate`` is roughly the relative
+    change of a gain per step. ``optax.apply_if_finite`` drops an update whose gradient is not
+    finite (the state is kept) and gives up after ``max_consecutive_errors`` in a row.
+    """
+    inner = optax.chain(optax.clip_by_global_norm(1.0), optax.adam(learning_rate))
+    return optax.apply_if_finite(inner, max_consecutive_errors=max_consecutive_errors)
+
+
+def with_duration(scenario: Scenario, duration: float | None) -> Scenario:
+    """``scenario`` run for ``duration`` seconds (a whole number of periods), or as it is."""
+    if duration is None:
+        return scenario
+    T = float(scenario.control_period)
+    n = round(duration / T)
+    if n < 1 or abs(n * T - duration) > 1e-9 * max(duration, 1.0):
+        raise ValueError(f"duration is {duration!r} s; expected a positive whole number of "
+                         f"control periods of {T!r} s")
+    return dataclasses.replace(scenario, n_samples=n)
+
+
+def prepare_scenario(scenario: Scenario, defuzz: str | None, dense_rules: bool) -> Scenario:
+    """The scenario to tune: its defuzzifier replaced (``defuzz``), and, when rules are tuned,
+    the fuzzy system's static ``rule_support`` dropped so that weights on every output set
+    count (a support restricts each rule to its table entry)."""
+    c = scenario.controller
+    if not isinstance(c, FuzzyPIDController):
+        return scenario
+    changes: dict[str, Any] = {}
+    if defuzz is not None and defuzz != c.system.defuzz:
+        changes["defuzz"] = defuzz
+    if dense_rules and getattr(c.system, "rule_support", None) is not None:
+        changes["rule_support"] = None
+    if not changes:
+        return scenario
+    system = dataclasses.replace(c.system, **changes)
+    return dataclasses.replace(scenario, controller=dataclasses.replace(c, system=system))
+
+
+def stream_key(key: jax.Array | int, stream: int) -> jax.Array:
+    """The key of one realisation stream (training 0, validation 1, test 2) of a root key."""
+    return jax.random.fold_in(as_key(key), stream)
+
+
+@dataclasses.dataclass
+class Setup:
+    """Everything a tuner needs, built once: bases, uncertainty, parameterisation, keys."""
+
+    base: Scenario  # the scenario to tune, prepared, full duration
+    train_base: Scenario
+    validation_base: Scenario
+    train_spec: UncertaintySpec
+    validation_spec: UncertaintySpec
+    space: ParameterSpace
+    mask: dict
+    targets: dict
+    key_data: np.ndarray
+    validation_batch: Scenario
+    objective: Objective
+
+    @property
+    def train_key(self) -> jax.Array:
+        return stream_key(jax.random.wrap_key_data(jnp.asarray(self.key_data)), TRAIN_STREAM)
+
+    def train_batch(self, start: int, size: int) -> Scenario:
+        batch, _ = sample_scenarios(self.train_base, self.train_spec, self.train_key, size, start)
+        return batch
+
+    def fingerprint(self) -> dict:
+        """What a resumed run must share with the run it continues."""
+        return {
+            "scenario": self.base.name,
+            "targets": {k: list(v) if v is not None else None for k, v in self.targets.items()},
+            "rules_mode": self.space.rules_mode,
+            "defuzz": getattr(getattr(self.base.controller, "system", None), "defuzz", None),
+            "train_samples": self.train_base.n_samples,
+            "validation_samples": self.validation_base.n_samples,
+            "validation_size": int(self.validation_batch.initial_state.shape[0]),
+            "objective": dataclasses.asdict(self.objective),
+            "key": np.asarray(self.key_data).tolist(),
+        }
+
+
+def make_setup(
+    scenario: Scenario,
+    targets: str | Iterable[str],
+    objective: Objective,
+    key: jax.Array | int,
+    *,
+    uncertainty: UncertaintySpec | None = None,
+    validation_uncertainty: UncertaintySpec | None = None,
+    train_duration: float | None = None,
+    validation_duration: float | None = None,
+    validation_size: int = 256,
+    defuzz: str | None = None,
+    rules: str = "value",
+) -> Setup:
+    """Build the ``Setup`` shared by ``tune`` and the derivative-free tuner (arguments as
+    ``tune``'s)."""
+    if validation_size < 1:
+        raise ValueError(f"validation_size is {validation_size!r}; expected a positive integer")
+    probe = ParameterSpace.of(scenario, rules)
+    chosen = expand_targets(targets, probe)
+    base = prepare_scenario(scenario, defuzz, dense_rules="rules" in chosen)
+    space = ParameterSpace.of(base, rules)
+    mask = select_mask(space, targets)
+    train_spec = uncertainty if uncertainty is not None else default_uncertainty(base)
+    validation_spec = validation_uncertainty if validation_uncertainty is not None else train_spec
+    key_data = np.asarray(jax.random.key_data(as_key(key)))
+    validation_base = with_duration(base, validation_duration)
+    validation_batch, _ = sample_scenarios(
+        validation_base, validation_spec, stream_key(key, VALIDATION_STREAM), validation_size
+    )
+    return Setup(
+        base=base,
+        train_base=with_duration(base, train_duration),
+        validation_base=validation_base,
+        train_spec=train_spec,
+        validation_spec=validation_spec,
+        space=space,
+        mask=mask,
+        targets=chosen,
+        key_data=key_data,
+        validation_batch=validation_batch,
+        objective=objective,
+    )
+
+
+def validate(setup: Setup, trainable, frozen) -> dict[str, np.ndarray]:
+    """Per-member validation results (``VALIDATION_FIELDS``, arrays (N,)) and the batch loss."""
+    loss, info = batch_losses(trainable, frozen, setup.mask, setup.space,
+                              setup.validation_batch, setup.objective)
+    out = {k: np.asarray(info[k]) for k in VALIDATION_FIELDS}
+    out["batch_loss"] = np.asarray(loss)
+    return out
+
+
+def validation_row(results: Mapping[str, np.ndarray]) -> dict:
+    """The log's validation columns: loss, mean MSE and MAE of the runs that stayed valid, and
+    the failure rate."""
+    ok = ~results["bad"]
+    mean = lambda x: float(np.mean(x[ok])) if ok.any() else math.nan  # noqa: E731
+    return {
+        "val_loss": float(results["batch_loss"]),
+        "val_mse": mean(results["mse"]),
+        "val_mae": mean(results["mae"]),
+        "val_failure_rate": float(np.mean(results["bad"])),
+    }
+
+
+# --------------------------------------------------------------------------------------------
+# Results
+
+
+@dataclasses.dataclass
+class TuneResult:
+    """What a tuning run returns.
+
+    ``best_raw`` are the raw parameters with the lowest validation loss (at ``best_step``),
+    ``final_raw`` those after the last step; ``log`` one dict per row of ``log.csv``;
+    ``validation_before`` / ``validation_best`` the per-member validation results (arrays of
+    ``VALIDATION_FIELDS``) of the initial and the best parameters.
+    """
+
+    setup: Setup
+    initial_raw: dict
+    best_raw: dict
+    final_raw: dict
+    best_step: int
+    best_validation: float
+    log: list
+    validation_before: dict
+    validation_best: dict
+    method: str = "gradient"
+
+    def values(self, which: str = "best") -> dict[str, np.ndarray]:
+        """The tuned leaves' values (constrained, as in a scenario), of ``best``, ``final`` or
+        ``initial`` parameters."""
+        raw = {"best": self.best_raw, "final": self.final_raw, "initial": self.initial_raw}[which]
+        values = self.setup.space.decode(raw, self.setup.mask)
+        return {n: np.asarray(values[n]) for n in tuned_leaves(self.setup.mask)}
+
+    def scenario(self, which: str = "best", duration: float | None = None) -> Scenario:
+        """The prepared base scenario (full duration, or ``duration``) with tuned values."""
+        raw = {"best": self.best_raw, "final": self.final_raw, "initial": self.initial_raw}[which]
+        tuned = self.setup.space.apply(self.setup.base, raw, self.setup.mask)
+        return with_duration(tuned, duration)
+
+    @property
+    def train_losses(self) -> list[float]:
+        return [r["train_loss"] for r in self.log if r.get("train_loss") is not None]
+
+    @property
+    def validation_losses(self) -> list[tuple[int, float]]:
+        return [(r["step"], r["val_loss"]) for r in self.log if r.get("val_loss") is not None]
+
+
+def write_log(path: str | pathlib.Path, log: list[dict]) -> None:
+    """``log.csv`` (``LOG_FIELDS``; empty cells where a row has no value), atomically."""
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=LOG_FIELDS, extrasaction="ignore",
+                            lineterminator="\n")
+    writer.writeheader()
+    for row in log:
+        writer.writerow({k: ("" if row.get(k) is None else row[k]) for k in LOG_FIELDS})
+    ckpt.write_atomic(path, buffer.getvalue().encode("utf-8"))
+
+
+class ProgressLine:
+    """One updating line on a terminal (a new line per update elsewhere)."""
+
+    def __init__(self, total: int, label: str = "tune", stream=None):
+        self.total, self.label = total, label
+        self.stream = stream if stream is not None else sys.stderr
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+
+    def __call__(self, row: dict, best: tuple[int, float], seconds_per_step: float,
+                 runs_per_second: float) -> None:
+        fmt = lambda x: "-" if x is None or not math.isfinite(x) else f"{x:.4g}"  # noqa: E731
+        text = (
+            f"{self.label} step {row['step']}/{self.total}  train {fmt(row.get('train_loss'))}"
+            f"  val {fmt(row.get('val_loss'))} (best {fmt(best[1])} @ {best[0]})"
+            f"  {seconds_per_step:.2f} s/step, {runs_per_second:.0f} runs/s"
+        )
+        if self.tty:
+            self.stream.write("\r" + text.ljust(100))
+            if row["step"] >= self.total:
+                self.stream.write("\n")
+        else:
+            self.stream.write(text + "\n")
+        self.stream.flush()
+
+
+# --------------------------------------------------------------------------------------------
+# The gradient tuner
+
+
+def tune(
+    scenario: Scenario,
+    targets: str | Iterable[str] = "gains",
+    objective: Objective | None = None,
+    optimizer: optax.GradientTransformation | None = None,
+    key: jax.Array | int = 0,
+    *,
+    steps: int = 100,
+    batch_size: int = 16,
+    uncertainty: UncertaintySpec | None = None,
+    validation_uncertainty: UncertaintySpec | None = None,
+    train_duration: float | None = None,
+    validation_duration: float | None = None,
+    validation_size: int = 256,
+    validation_every: int = 10,
+    defuzz: str | None = None,
+    rules: str = "value",
+    checkpoint: bool = True,
+    segment: int | None = None,
+    out: str | pathlib.Path | None = None,
+    resume: bool = False,
+    progress: bool | Callable | None = None,
+    callback: Callable[[dict], None] | None = None,
+) -> TuneResult:
+    """Tune the ``targets`` of ``scenario`` by gradient descent on ``objective``.
+
+    Args:
+        scenario: the (unbatched) scenario to tune; its duration is the validation horizon
+            unless ``validation_duration`` is given.
+        targets: groups or leaves, see ``optimize.targets.expand_targets`` (e.g.
+            ``"gains,scales,membership,rules"``); everything else is frozen.
+        objective: the ``Objective`` (default: mean MSE, penalty 100 for a diverged member).
+        optimizer: an optax ``GradientTransformation`` on the raw parameters (default
+            ``default_optimizer()``).
+        key: PRNG key or int seed; training and validation realisations use disjoint streams.
+        steps: optimizer steps (a resumed run may ask for more than the run it continues).
+        batch_size: training realisations per step (B).
+        uncertainty: what is random in training (default ``default_uncertainty(scenario)``).
+        validation_uncertainty: what is random in validation (default ``uncertainty``).
+        train_duration: training horizon [s] (default the scenario's): short horizons train
+            faster; validation still runs ``validation_duration``.
+        validation_duration: validation horizon [s] (default the scenario's).
+        validation_size: validation realisations (>= 256 recommended).
+        validation_every: validate, keep the best and checkpoint every k steps.
+        defuzz: replace the fuzzy system's defuzzifier (``"centre_of_sets"`` is the smooth,
+            fast-compiling surrogate; ``"exact"`` / ``"centroid"`` the Mamdani ones, whose
+            gradients exist almost everywhere); ``None`` keeps the scenario's.
+        rules: rule encoding, ``"value"`` or ``"softmax"`` (see ``optimize.targets``).
+        checkpoint: ``jax.checkpoint`` each sample in the backward pass (memory independent of
+            the horizon's length, for ~1.3x the compute).
+        segment: truncate the gradient every ``segment`` samples (truncated backpropagation
+            through time), ``None`` for the full gradient.
+        out: directory for ``checkpoint.npz`` and ``log.csv`` (``None``: nothing written).
+        resume: continue from ``out/checkpoint.npz`` if it exists.
+        progress: ``True`` for a progress line on stderr, or a callable like ``ProgressLine``.
+        callback: called with each log row after it is made (e.g. to stop a run).
+
+    Returns:
+        A ``TuneResult``; ``result.values()`` are the best-validation tuned values.
+
+    Raises:
+        ValueError: bad targets, durations or sizes, or a checkpoint from a different setup.
+    """
+    if steps < 0 or batch_size < 1 or validation_every < 1:
+        raise ValueError(f"steps={steps!r}, batch_size={batch_size!r}, validation_every="
+                         f"{validation_every!r}; expected steps >= 0 and the others >= 1")
+    objective = objective if objective is not None else Objective()
+    optimizer = optimizer if optimizer is not None else default_optimizer()
+    setup = make_setup(
+        scenario, targets, objective, key, uncertainty=uncertainty,
+        validation_uncertainty=validation_uncertainty, train_duration=train_duration,
+        validation_duration=validation_duration, validation_size=validation_size,
+        defuzz=defuzz, rules=rules,
+    )
+    if count(setup.mask) == 0:
+        raise ValueError(f"targets {targets!r} select nothing to tune")
+    initial_raw = setup.space.encode()
+    trainable, frozen = partition(initial_raw, setup.mask)
+    opt_state = optimizer.init(trainable)
+    update = jax.jit(optimizer.update)
+
+    out_dir = pathlib.Path(out) if out is not None else None
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    state = {"step": 0, "best_step": 0, "best_validation": math.inf, "log": [],
+             "elapsed": 0.0}
+    best = trainable
+    validation_before = validation_best = None
+    path = out_dir / CHECKPOINT_FILE if out_dir is not None else None
+    if resume and path is not None and path.exists():
+        template_val = _validation_template(validation_size)
+        trees, meta = ckpt.load(path, {
+            "trainable": trainable, "opt_state": opt_state, "best": trainable,
+            "validation_before": template_val, "validation_best": template_val,
+        })
+        _check_fingerprint(meta["fingerprint"], setup.fingerprint(), path)
+        trainable, opt_state, best = trees["trainable"], trees["opt_state"], trees["best"]
+        validation_before = {k: np.asarray(v) for k, v in trees["validation_before"].items()}
+        validation_best = {k: np.asarray(v) for k, v in trees["validation_best"].items()}
+        state = meta["state"]
+
+    report = _progress(progress, steps)
+    started = time.perf_counter() - state["elapsed"]
+
+    def save() -> None:
+        if out_dir is None:
+            return
+        state["elapsed"] = time.perf_counter() - started
+        ckpt.save(path, {
+            "trainable": trainable, "opt_state": opt_state, "best": best,
+            "validation_before": _fields(validation_before),
+            "validation_best": _fields(validation_best),
+        }, {"fingerprint": setup.fingerprint(), "state": state})
+        write_log(out_dir / LOG_FILE, state["log"])
+
+    def record(row: dict) -> None:
+        row["elapsed_s"] = time.perf_counter() - started
+        state["log"].append(row)
+        if report is not None:
+            n = max(row["step"], 1)
+            report(row, (state["best_step"], state["best_validation"]), row["elapsed_s"] / n,
+                   row["realisation_runs"] / max(row["elapsed_s"], 1e-9))
+        if callback is not None:
+            callback(row)
+
+    def validate_now(row: dict) -> None:
+        nonlocal best, validation_before, validation_best
+        results = validate(setup, trainable, frozen)
+        row.update(validation_row(results))
+        if validation_before is None:
+            validation_before = results
+        if row["val_loss"] < state["best_validation"]:
+            state["best_validation"], state["best_step"] = row["val_loss"], row["step"]
+            best, validation_best = trainable, results
+
+    if state["step"] == 0 and not state["log"]:
+        row = {"step": 0, "realisation_runs": 0}
+        validate_now(row)
+        record(row)
+        save()
+
+    for t in range(state["step"], steps):
+        batch = setup.train_batch(t * batch_size, batch_size)
+        loss, grad, info = loss_and_grad(trainable, frozen, setup.mask, setup.space, batch,
+                                         objective, checkpoint, segment)
+        updates, opt_state = update(grad, opt_state, trainable)
+        trainable = optax.apply_updates(trainable, updates)
+        state["step"] = t + 1
+        row = {
+            "step": t + 1,
+            "train_loss": float(loss),
+            "train_failures": int(np.sum(np.asarray(info["bad"]))),
+            "grad_norm": float(optax.tree.norm(grad)),
+            "realisation_runs": (t + 1) * batch_size,
+        }
+        validating = (t + 1) % validation_every == 0 or t + 1 == steps
+        if validating:
+            validate_now(row)
+        record(row)
+        if validating:
+            save()
+
+    return TuneResult(
+        setup=setup,
+        initial_raw=initial_raw,
+        best_raw=combine(best, frozen, setup.mask),
+        final_raw=combine(trainable, frozen, setup.mask),
+        best_step=state["best_step"],
+        best_validation=state["best_validation"],
+        log=state["log"],
+        validation_before=validation_before,
+        validation_best=validation_best,
+    )
+
+
+def _fields(results: Mapping | None) -> dict:
+    keys = (*VALIDATION_FIELDS, "batch_loss")
+    return {k: np.asarray(results[k]) for k in keys} if results is not None else {}
+
+
+def _progress(progress, total: int):
+    if progress is True:
+        return ProgressLine(total)
+    return progress or None
+
+
+def _check_fingerprint(stored: dict, current: dict, path) -> None:
+    differ = [k for k in current if stored.get(k) != current[k]]
+    if differ:
+        details = "; ".join(f"{k}: checkpoint {stored.get(k)!r}, now {current[k]!r}"
+                            for k in differ)
+        raise ValueError(f"{path} was written by a different tuning setup ({details}); "
+                         f"resume with the same settings or use a new output directory")
