@@ -8,6 +8,9 @@ exact resume; and a derivative-free baseline at the same simulation budget. Depe
 """
 
 from optimize.derivative_free import evolution_strategy as evolution_strategy
+from optimize.evaluation import held_out as held_out
+from optimize.evaluation import paired_ratio as paired_ratio
+from optimize.evaluation import statistics as statistics
 from optimize.export import save_tuned as save_tuned
 from optimize.export import tuned_config as tuned_config
 from optimize.objective import Objective as Objective

@@ -2,16 +2,17 @@
 
 A member's loss is a weighted sum of its run statistics (``jaxauv.RunSummary``: MSE [m²],
 MAE [m], control effort = mean ‖τ‖²) accumulated inside the loop; a member that diverged
-(or whose loss or gradient is not finite) counts as the constant ``divergence_penalty`` and
-contributes no gradient. The batch loss is the mean over members, optionally blended with a
-CVaR: the mean of the worst ⌈α·B⌉ member losses.
+counts as the constant ``divergence_penalty`` (plus, optionally, a pitch-excursion barrier
+that does have a gradient). The batch loss is the mean over members, optionally blended with
+a CVaR: the mean of the worst ⌈α·B⌉ member losses.
 
 Why per-member gradients: a diverged run is frozen at its last valid state by ``jnp.where``
-inside the loop, but the backward pass still multiplies a zero cotangent by the non-finite
-partial derivatives of the step that failed, and 0·∞ = NaN. Masking the loss is not enough;
-each member's gradient is computed (``vmap`` of ``value_and_grad``) and replaced by zero with
-``jnp.where`` (not multiplied by zero) where the member is bad, and only then averaged. The
-batch gradient is then Σᵢ wᵢ ∇ℓᵢ with wᵢ the (sub)gradient weights of mean and CVaR.
+inside the loop, but where its state overflowed the backward pass still multiplies a zero
+cotangent by non-finite partial derivatives of the step that failed, and 0·∞ = NaN: masking
+the loss is not enough. Each member's gradient is computed (``vmap`` of ``value_and_grad``)
+and replaced by zero with ``jnp.where`` (not multiplied by zero) where it is not finite, and
+only then averaged. The batch gradient is Σᵢ wᵢ ∇ℓᵢ with wᵢ the (sub)gradient weights of the
+mean and the CVaR.
 """
 
 from __future__ import annotations
@@ -26,11 +27,12 @@ import jax.numpy as jnp
 from jaxauv.closed_loop import (
     _initial_carry,
     _sample_step,
+    observe,
     rollout,
     summary_of,
 )
 from jaxauv.scenario import Scenario
-from optimize.targets import combine, with_values
+from optimize.targets import combine, tuned_leaves, with_values
 
 
 @dataclasses.dataclass(frozen=True)
@@ -46,6 +48,13 @@ class Objective:
         cvar_weight: with ``cvar_fraction``, loss = (1 − w)·mean + w·CVaR.
         divergence_penalty: the loss of a diverged member (in the units of the loss); it
             should exceed any converged member's loss.
+        pitch_barrier: weight [1/rad²] of the mean over samples of max(0, |θ| − θ_safe)²,
+            added to every member's loss, diverged ones included. A diverged member's
+            penalty is a constant and gives no gradient; this term does: most divergences
+            are the pitch passing ``jaxauv.closed_loop.THETA_LIMIT`` (1.5 rad), and a run
+            that comes near it, or went past it (its state is frozen just inside), is pushed
+            back by the gradient of its excursion. 0 (default) turns it off.
+        pitch_safe: θ_safe [rad], where the barrier starts.
     """
 
     mse: float = 1.0
@@ -54,9 +63,12 @@ class Objective:
     cvar_fraction: float | None = None
     cvar_weight: float = 0.5
     divergence_penalty: float = 100.0
+    pitch_barrier: float = 0.0
+    pitch_safe: float = 0.8
 
     def __post_init__(self) -> None:
-        for name in ("mse", "mae", "control_effort", "divergence_penalty", "cvar_weight"):
+        for name in ("mse", "mae", "control_effort", "divergence_penalty", "cvar_weight",
+                     "pitch_barrier", "pitch_safe"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"Objective.{name} is {value!r}; expected a finite number >= 0")
@@ -68,8 +80,9 @@ class Objective:
         if not self.cvar_weight <= 1:
             raise ValueError(f"Objective.cvar_weight is {self.cvar_weight!r}; expected <= 1")
 
-    def member_loss(self, summary) -> tuple[jax.Array, jax.Array]:
-        """(loss, bad) of one run's ``RunSummary``: the penalty where it diverged."""
+    def member_loss(self, summary, pitch_excursion=0.0) -> tuple[jax.Array, jax.Array]:
+        """(loss, bad) of one run's ``RunSummary`` (and mean squared pitch excursion [rad²]):
+        the penalty where it diverged, plus the pitch barrier."""
         bad = summary.status.diverged
         stats = (summary.mse, summary.mae, summary.control_effort)
         # Inner where: the statistics are NaN for a diverged run, and jnp.where's gradient
@@ -77,7 +90,10 @@ class Objective:
         safe = [jnp.where(bad, 0.0, x) for x in stats]
         loss = self.mse * safe[0] + self.mae * safe[1] + self.control_effort * safe[2]
         bad = bad | ~jnp.isfinite(loss)
-        return jnp.where(bad, self.divergence_penalty, loss), bad
+        loss = jnp.where(bad, self.divergence_penalty, loss)
+        if self.pitch_barrier:
+            loss = loss + self.pitch_barrier * pitch_excursion
+        return loss, bad
 
     def weights(self, losses: jax.Array) -> jax.Array:
         """Weights wᵢ (summing to 1) with batch loss = Σ wᵢ ℓᵢ; also the gradient's weights."""
@@ -100,7 +116,8 @@ class Objective:
 # One member's run
 
 
-def truncated_rollout(scenario: Scenario, segment: int, checkpoint: bool = True):
+def truncated_rollout(scenario: Scenario, segment: int, checkpoint: bool = True,
+                      observer=None):
     """The closed loop with the gradient cut every ``segment`` samples (truncated BPTT).
 
     Runs the loop's own sample step (``jaxauv.closed_loop``) in ``n / segment`` segments;
@@ -111,7 +128,8 @@ def truncated_rollout(scenario: Scenario, segment: int, checkpoint: bool = True)
     between samples; ``segment`` must divide the run's sample count.
 
     Returns the final ``LoopCarry`` (``jaxauv.closed_loop.summary_of`` turns it into the
-    ``RunSummary``).
+    ``RunSummary``), and with an ``observer`` (as ``jaxauv.closed_loop.observe``'s) also its
+    final state.
     """
     n = scenario.n_samples
     if segment < 1 or n % segment:
@@ -121,38 +139,72 @@ def truncated_rollout(scenario: Scenario, segment: int, checkpoint: bool = True)
     held = scenario.disturbance.sequence(n, scenario.control_period)
     held = jax.tree_util.tree_map(lambda x: x.reshape(n // segment, segment, *x.shape[1:]), held)
 
-    def sample(carry, inputs):
-        carry, _ = _sample_step(scenario, carry, inputs)
-        return carry, None
+    def sample(state, inputs):
+        carry, observed = state
+        carry, record = _sample_step(scenario, carry, inputs)
+        if observer is not None:
+            observed = observer.update(observed, inputs[0], record, carry)
+        return (carry, observed), None
 
     if checkpoint:
         sample = jax.checkpoint(sample)
 
-    def run_segment(carry, inputs):
+    def run_segment(state, inputs):
+        carry, observed = state
         cut = jax.lax.stop_gradient
         carry = carry._replace(
             X=cut(carry.X), s=cut(carry.s), memory=jax.tree_util.tree_map(cut, carry.memory)
         )
-        carry, _ = jax.lax.scan(sample, carry, inputs)
-        return carry, None
+        state, _ = jax.lax.scan(sample, (carry, observed), inputs)
+        return state, None
 
-    carry, _ = jax.lax.scan(run_segment, _initial_carry(scenario), (ks, held))
-    return carry
+    start = (_initial_carry(scenario), None if observer is None else observer.init(scenario))
+    (carry, observed), _ = jax.lax.scan(run_segment, start, (ks, held))
+    return carry if observer is None else (carry, observed)
 
 
-def run_summary(scenario: Scenario, checkpoint: bool = True, segment: int | None = None):
-    """``RunSummary`` of one run, statistics only (checkpointed; optionally truncated)."""
+@dataclasses.dataclass(frozen=True)
+class PitchExcursion:
+    """Observer (``jaxauv.closed_loop.observe``) of Σₖ max(0, |θₖ| − ``safe``)² [rad²]."""
+
+    safe: float
+
+    def init(self, scenario: Scenario) -> jax.Array:
+        return jnp.zeros((), jnp.result_type(float))
+
+    def update(self, total, k, record, carry) -> jax.Array:
+        excess = jnp.maximum(jnp.abs(record.state[3]) - self.safe, 0.0)
+        return total + excess * excess
+
+
+def run_summary(scenario: Scenario, checkpoint: bool = True, segment: int | None = None,
+                pitch_safe: float | None = None):
+    """``RunSummary`` of one run, statistics only (checkpointed; optionally truncated).
+
+    With ``pitch_safe``, returns ``(summary, mean over samples of max(0, |θ| − pitch_safe)²)``.
+    """
+    if pitch_safe is None:
+        if segment is None:
+            carry, _ = rollout(scenario, record=False, checkpoint=checkpoint)
+        else:
+            carry = truncated_rollout(scenario, segment, checkpoint)
+        return summary_of(scenario, carry)
     if segment is None:
-        carry, _ = rollout(scenario, record=False, checkpoint=checkpoint)
+        carry, total = observe(scenario, PitchExcursion(pitch_safe), checkpoint=checkpoint)
     else:
-        carry = truncated_rollout(scenario, segment, checkpoint)
-    return summary_of(scenario, carry)
+        carry, total = truncated_rollout(scenario, segment, checkpoint,
+                                         PitchExcursion(pitch_safe))
+    return summary_of(scenario, carry), total / scenario.n_samples
 
 
 def _member(values, scenario, objective, checkpoint, segment):
     """(loss, aux) of one realisation with the tunable leaves set to ``values``."""
-    summary = run_summary(with_values(scenario, values), checkpoint, segment)
-    loss, bad = objective.member_loss(summary)
+    tuned = with_values(scenario, values)
+    if objective.pitch_barrier:
+        summary, excursion = run_summary(tuned, checkpoint, segment, objective.pitch_safe)
+    else:
+        summary, excursion = run_summary(tuned, checkpoint, segment), 0.0
+    loss, bad = objective.member_loss(summary, excursion)
     return loss, (bad, summary.mse, summary.mae, summary.control_effort)
 
 
@@ -161,7 +213,8 @@ def _member(values, scenario, objective, checkpoint, segment):
 
 
 def loss_and_grad(trainable, frozen, mask, space, batch, objective: Objective,
-                  checkpoint: bool = True, segment: int | None = None):
+                  checkpoint: bool = True, segment: int | None = None,
+                  leaves: tuple[str, ...] | None = None):
     """Batch loss and its gradient with respect to ``trainable``.
 
     Args:
@@ -171,42 +224,64 @@ def loss_and_grad(trainable, frozen, mask, space, batch, objective: Objective,
         objective: the ``Objective``.
         checkpoint: rematerialise each sample in the backward pass.
         segment: cut the gradient every ``segment`` samples (``truncated_rollout``).
+        leaves: the leaves to differentiate (static: one compiled program per choice);
+            default those ``mask`` tunes. Entries the mask freezes get zero gradient either
+            way, so a superset (e.g. every leaf) gives the same gradient and lets one program
+            serve several masks; a subset keeps the backward pass small (the Mamdani engines
+            compile slowly when every membership parameter is differentiated).
 
     Returns:
         ``(loss, grad, info)``: the batch loss (finite), the gradient (a dict like
-        ``trainable``; zero at frozen entries; bad members contribute nothing) and ``info``
-        with per-member ``loss``, ``bad``, ``mse``, ``mae``, ``control_effort`` (B,).
+        ``trainable``; zero at frozen entries; a member with a non-finite gradient
+        contributes nothing) and ``info`` with per-member ``loss``, ``bad`` (diverged),
+        ``mse``, ``mae``, ``control_effort`` and ``dropped`` (gradient not used), each (B,).
     """
+    if leaves is None:
+        leaves = tuned_leaves(mask)
+    leaves = tuple(n for n in space.names if n in leaves)
     # One call signature, so that every caller hits the same compiled program (jit's cache
     # tells a static argument passed by keyword from one passed by position).
-    return _loss_and_grad(trainable, frozen, mask, space, batch, objective, checkpoint, segment)
+    return _loss_and_grad(trainable, frozen, mask, space, batch, objective, checkpoint, segment,
+                          leaves)
 
 
-@functools.partial(jax.jit, static_argnums=(5, 6, 7))
-def _loss_and_grad(trainable, frozen, mask, space, batch, objective, checkpoint, segment):
+def _member_of(differentiated, fixed, scenario, **kwargs):
+    return _member({**fixed, **differentiated}, scenario, **kwargs)
+
+
+@functools.partial(jax.jit, static_argnums=(5, 6, 7, 8))
+def _loss_and_grad(trainable, frozen, mask, space, batch, objective, checkpoint, segment,
+                   leaves):
     # Decode once, then differentiate each member with respect to the decoded values and
     # pull the weighted sum back through the decoding: the same gradient as differentiating
     # through the decoding per member, for one decoding's cost.
     values, pullback = jax.vjp(
         lambda t: space.decode(combine(t, frozen, mask), mask), trainable
     )
-    member = functools.partial(_member, objective=objective, checkpoint=checkpoint,
+    differentiated = {n: values[n] for n in leaves}
+    fixed = {n: v for n, v in values.items() if n not in leaves}
+    member = functools.partial(_member_of, objective=objective, checkpoint=checkpoint,
                                segment=segment)
     (losses, (bad, mse, mae, effort)), grads = jax.vmap(
-        jax.value_and_grad(member, has_aux=True), in_axes=(None, 0)
-    )(values, batch)
-    finite = jnp.stack(
+        jax.value_and_grad(member, has_aux=True), in_axes=(None, None, 0)
+    )(differentiated, fixed, batch)
+    usable = jnp.isfinite(losses) & jnp.stack(
         [jnp.all(jnp.isfinite(g), axis=tuple(range(1, g.ndim))) for g in grads.values()]
     ).all(axis=0)
-    bad = bad | ~finite
-    losses = jnp.where(bad, objective.divergence_penalty, losses)
+    # A member whose loss is not finite counts as the penalty; one whose gradient is not
+    # finite (a run that overflowed) contributes its loss but no gradient.
+    bad = bad | ~jnp.isfinite(losses)
+    losses = jnp.where(jnp.isfinite(losses), losses, objective.divergence_penalty)
     w = objective.weights(losses)
     weighted = {
-        n: jnp.tensordot(w, jnp.where(bad.reshape((-1,) + (1,) * (g.ndim - 1)), 0.0, g), axes=1)
+        n: jnp.tensordot(w, jnp.where(usable.reshape((-1,) + (1,) * (g.ndim - 1)), g, 0.0),
+                         axes=1)
         for n, g in grads.items()
     }
+    weighted |= {n: jnp.zeros_like(v) for n, v in fixed.items()}
     (grad,) = pullback(weighted)
-    info = {"loss": losses, "bad": bad, "mse": mse, "mae": mae, "control_effort": effort}
+    info = {"loss": losses, "bad": bad, "mse": mse, "mae": mae, "control_effort": effort,
+            "dropped": ~usable}
     return jnp.sum(w * losses), grad, info
 
 
@@ -214,6 +289,8 @@ def _batch_losses(trainable, frozen, mask, space, batch, objective: Objective):
     values = space.decode(combine(trainable, frozen, mask), mask)
     member = functools.partial(_member, objective=objective, checkpoint=False, segment=None)
     losses, (bad, mse, mae, effort) = jax.vmap(member, in_axes=(None, 0))(values, batch)
+    bad = bad | ~jnp.isfinite(losses)
+    losses = jnp.where(jnp.isfinite(losses), losses, objective.divergence_penalty)
     info = {"loss": losses, "bad": bad, "mse": mse, "mae": mae, "control_effort": effort}
     return objective.aggregate(losses), info
 

@@ -142,7 +142,10 @@ def test_objective_gradient_matches_central_differences(setup, batch, kind):
     mask = optimize.select_mask(space, kind)
     trainable, frozen = optimize.partition(_generic_point(setup), mask)
     objective = optimize.Objective()
-    loss, grad, info = optimize.loss_and_grad(trainable, frozen, mask, space, batch, objective)
+    # Every leaf differentiated, whatever the mask: one compiled program for all kinds (the
+    # frozen entries' zero gradient is checked below).
+    loss, grad, info = optimize.loss_and_grad(trainable, frozen, mask, space, batch, objective,
+                                              leaves=space.names)
     assert not np.any(info["bad"]) and np.isfinite(float(loss))
     rng = np.random.default_rng(0)
     direction = {n: jnp.where(m, rng.standard_normal(m.shape), 0.0) for n, m in mask.items()}
@@ -299,6 +302,29 @@ def test_a_nan_producing_member_does_not_poison_the_update(setup, batch):
     assert np.isfinite(float(value)) and float(info["loss"][1]) == 100.0
 
 
+def test_the_pitch_barrier_gives_a_diverged_member_a_gradient(setup, batch):
+    """A run that passes the pitch limit is frozen just inside it: its penalty is a constant,
+    but its pitch excursion is differentiable, and pushes the tuning away from divergence."""
+    space, mask = setup.space, setup.mask
+    trainable, frozen = optimize.partition(space.encode(), mask)
+    objective = optimize.Objective(pitch_barrier=10.0, pitch_safe=0.8)
+    state = batch.initial_state.at[1, 3].set(1.4).at[1, 8].set(0.5)  # θ = 1.4 rad, q = 0.5 rad/s
+    pitched = dataclasses.replace(batch, initial_state=state)
+    twin = jax.tree_util.tree_map(lambda x: jnp.stack([x[0], x[0]]), batch)
+    loss, grad, info = optimize.loss_and_grad(trainable, frozen, mask, space, pitched, objective)
+    _, grad_twin, info_twin = optimize.loss_and_grad(trainable, frozen, mask, space, twin,
+                                                     objective)
+    assert np.asarray(info["bad"]).tolist() == [False, True]
+    assert not np.any(info["dropped"])  # its gradient is finite and used
+    # Penalty plus the barrier: the run sat near 1.5 rad, 0.7 past the safe pitch, for most
+    # of the 200 samples.
+    assert 100.0 + 10.0 * 0.3 < float(info["loss"][1]) < 100.0 + 10.0 * 0.7**2 + 1e-9
+    assert float(info["loss"][0]) == float(info_twin["loss"][0])
+    differs = [not np.allclose(grad[n], 0.5 * np.asarray(grad_twin[n]), rtol=1e-6, atol=0)
+               for n in grad if np.any(np.asarray(grad[n]) != 0)]
+    assert all(np.all(np.isfinite(np.asarray(g))) for g in grad.values()) and any(differs)
+
+
 def test_tuned_toml_round_trips_through_load_scenario(uninterrupted, tmp_path):
     path = tmp_path / "tuned.toml"
     optimize.save_tuned(_config(), uninterrupted.values(), path)
@@ -335,7 +361,7 @@ def test_cli_tune_writes_a_loadable_tuned_toml_and_resumes(tmp_path):
     scenario_file = tmp_path / "scenario.toml"
     scenario_file.write_text(dump_config(_config()))
     out = tmp_path / "run"
-    args = ["tune", str(scenario_file), "--targets", "gains,scales,membership,rules",
+    args = ["tune", str(scenario_file), "--targets", ALL_TARGETS,
             "--steps", "2", "--batch", str(B), "--validation-size", str(B),
             "--validate-every", "1", "--seed", "7", "--out", str(out)]
     assert cli.main(args) == 0
