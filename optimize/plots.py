@@ -31,7 +31,7 @@ def loss_curves(logs: Mapping[str, Sequence[dict]], title: str = "Tuning") -> Fi
     """Training loss per step (thin) and validation loss at each validation (markers), per
     run; x is the simulated realisation runs so far, so runs of different kinds compare at
     equal simulation budget."""
-    fig = _figure(8.0, 4.5)
+    fig = _figure(8.0, 4.0 + 0.18 * len(logs))
     ax = fig.add_subplot()
     for i, (label, log) in enumerate(logs.items()):
         color = f"C{i % 10}"
@@ -49,7 +49,8 @@ def loss_curves(logs: Mapping[str, Sequence[dict]], title: str = "Tuning") -> Fi
     ax.set_ylabel("loss")
     ax.set_yscale("log")
     ax.grid(True, which="both", lw=0.4, alpha=0.5)
-    ax.legend(fontsize="small")
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncols=2,
+               fontsize="x-small", frameon=False)
     ax.set_title(title)
     return fig
 
@@ -109,8 +110,8 @@ def control_surfaces(before: fuzzy.FuzzySystem, after: fuzzy.FuzzySystem,
             ax.set_xlabel("ec")
             ax.set_ylabel("e")
         fig.colorbar(image, ax=axes[:, o], shrink=0.8)
-    fig.suptitle("Fuzzy control surfaces (defuzzifier: "
-                 f"{before.defuzz} / {after.defuzz})")
+    fig.suptitle("Fuzzy gain increments over the universe (one rule base for the three "
+                 f"channels, before their scales; defuzzifier {before.defuzz} / {after.defuzz})")
     return fig
 
 
