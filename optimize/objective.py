@@ -227,8 +227,7 @@ def loss_and_grad(trainable, frozen, mask, space, batch, objective: Objective,
         leaves: the leaves to differentiate (static: one compiled program per choice);
             default those ``mask`` tunes. Entries the mask freezes get zero gradient either
             way, so a superset (e.g. every leaf) gives the same gradient and lets one program
-            serve several masks; a subset keeps the backward pass small (the Mamdani engines
-            compile slowly when every membership parameter is differentiated).
+            serve several masks; a subset keeps the backward pass, and its compile, small.
 
     Returns:
         ``(loss, grad, info)``: the batch loss (finite), the gradient (a dict like

@@ -346,9 +346,9 @@ def tune(
         validation_duration: validation horizon [s] (default the scenario's).
         validation_size: validation realisations (>= 256 recommended).
         validation_every: validate, keep the best and checkpoint every k steps.
-        defuzz: replace the fuzzy system's defuzzifier (``"centre_of_sets"`` is the smooth,
-            fast-compiling surrogate; ``"exact"`` / ``"centroid"`` the Mamdani ones, whose
-            gradients exist almost everywhere); ``None`` keeps the scenario's.
+        defuzz: replace the fuzzy system's defuzzifier (``"centre_of_sets"`` is the smooth
+            surrogate; ``"exact"`` / ``"centroid"`` the Mamdani ones, whose gradients exist
+            almost everywhere); ``None`` keeps the scenario's.
         rules: rule encoding, ``"value"`` or ``"softmax"`` (see ``optimize.targets``).
         checkpoint: ``jax.checkpoint`` each sample in the backward pass (memory independent of
             the horizon's length, for ~1.3x the compute).
