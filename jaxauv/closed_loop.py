@@ -5,7 +5,12 @@ SPEC §6: at sample k (t = kT) read the state, compute guidance, errors and the 
 the disturbance at each stage's time and ṡ from guidance at each stage's state. Sample k
 records the state at t and the τ applied from t; a run records n = D/T samples.
 
-Library code is written for one realisation; ``simulate_batch`` adds the batch with ``vmap``.
+Library code is written for one realisation, with every array's own axes first, so that
+the same code runs a batch laid out with the batch as the *last* axis of every array ("lanes"):
+the batch entry points move each leaf's batch axis to the end once, outside the loop, so each
+step is elementwise over contiguous batch vectors, which XLA vectorises (a ``vmap`` puts the
+batch first and leaves the small per-realisation axes innermost). Leaves equal across the batch
+(the fuzzy system, the path, shared gains) are kept once, with a lane axis of size 1.
 """
 
 from __future__ import annotations
@@ -15,11 +20,11 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jaxauv._pytree import pytree_dataclass
 from jaxauv.controllers import Measurement
 from jaxauv.guidance import desired_surge, guidance
-from jaxauv.metrics import safe_norm
 from jaxauv.plant import dynamics, flow_angles
 from jaxauv.scenario import Scenario
 
@@ -139,11 +144,9 @@ def _sample_step(scenario: Scenario, carry: LoopCarry, inputs):
     for j in range(1, scenario.substeps):
         X_next, s_next = rk4_hold(scenario, tau, held, t + j * h, X_next, s_next, h)
 
+    # A sum is finite only if every term is (NaN and inf propagate).
     valid = (
-        jnp.all(jnp.isfinite(X_next))
-        & jnp.isfinite(s_next)
-        & jnp.all(jnp.isfinite(tau))
-        & (jnp.abs(X_next[3]) < THETA_LIMIT)
+        jnp.isfinite(_sum0(X_next) + s_next + _sum0(tau)) & (jnp.abs(X_next[3]) < THETA_LIMIT)
     )
     newly_bad = ~valid & ~carry.diverged
     diverged = carry.diverged | ~valid
@@ -151,14 +154,14 @@ def _sample_step(scenario: Scenario, carry: LoopCarry, inputs):
     keep = lambda new, old: jax.tree_util.tree_map(  # noqa: E731
         lambda a, b: jnp.where(diverged, b, a), new, old
     )
-    err_norm_sq = jnp.sum(g.error * g.error)
-    err_norm = safe_norm(g.error)
+    err_norm_sq = _sum0(g.error * g.error)
+    err_norm = _norm0(g.error)
     sums = jnp.stack(
         [
             carry.sums[0] + err_norm_sq,
             carry.sums[1] + err_norm,
             jnp.maximum(carry.sums[2], err_norm),
-            carry.sums[3] + jnp.sum(tau * tau),
+            carry.sums[3] + _sum0(tau * tau),
         ]
     )
     new_carry = LoopCarry(
@@ -172,21 +175,50 @@ def _sample_step(scenario: Scenario, carry: LoopCarry, inputs):
     return new_carry, SampleRecord(t, X, s, g.error, tau, gains)
 
 
-def _initial_carry(scenario: Scenario) -> LoopCarry:
+def _sum0(x: jax.Array) -> jax.Array:
+    """Sum over the leading (per-realisation) axis as adds of its rows: elementwise over the
+    lanes, where XLA's CPU reduction kernels over a leading axis are slow."""
+    return functools.reduce(jnp.add, [x[i] for i in range(x.shape[0])])
+
+
+def _norm0(x: jax.Array) -> jax.Array:
+    """``safe_norm`` over the leading axis (norm 0 with gradient 0 at the origin)."""
+    sq = _sum0(x * x)
+    positive = sq > 0
+    return jnp.where(positive, jnp.sqrt(jnp.where(positive, sq, 1.0)), 0.0)
+
+
+def _with_lanes(lanes: int | None):
+    """Broadcast a per-realisation constant (no lane axis) to ``lanes`` trailing lanes."""
+    if lanes is None:
+        return lambda x: x
+    return lambda x: jnp.broadcast_to(jnp.asarray(x)[..., None], jnp.shape(x) + (lanes,))
+
+
+def _initial_carry(scenario: Scenario, lanes: int | None = None) -> LoopCarry:
     dtype = jnp.result_type(float)
+    add = _with_lanes(lanes)
+
+    def fit(x):  # a leaf that has its lane axis already: size 1 or lanes, made lanes
+        return x if lanes is None else jnp.broadcast_to(x, x.shape[:-1] + (lanes,))
+
     return LoopCarry(
-        X=jnp.asarray(scenario.initial_state, dtype),
-        s=jnp.asarray(scenario.initial_s, dtype),
-        memory=scenario.controller.init(),
-        diverged=jnp.asarray(False),
-        first_bad=jnp.asarray(-1, jnp.int32),
-        sums=jnp.zeros(4, dtype),
+        X=fit(jnp.asarray(scenario.initial_state, dtype)),
+        s=fit(jnp.asarray(scenario.initial_s, dtype)),
+        memory=jax.tree_util.tree_map(add, scenario.controller.init()),
+        diverged=add(jnp.asarray(False)),
+        first_bad=add(jnp.asarray(-1, jnp.int32)),
+        sums=add(jnp.zeros(4, dtype)),
     )
 
 
-def _scan(scenario: Scenario, record: bool, checkpoint: bool, observer):
-    """The one ``lax.scan`` over control samples behind ``rollout`` and ``observe``.
+def _scan(scenario: Scenario, record: bool, checkpoint: bool, observer, held=None,
+          lanes: int | None = None):
+    """The one ``lax.scan`` over control samples behind ``rollout``, ``observe`` and the batch
+    entry points.
 
+    ``lanes``: None for one realisation; else ``scenario``'s leaves carry a trailing batch axis
+    (size ``lanes`` or 1) and ``held`` is the disturbance sequence laid out the same way.
     Returns ``(final carry, final observer state or None, per-sample records or None)``.
     """
 
@@ -200,10 +232,106 @@ def _scan(scenario: Scenario, record: bool, checkpoint: bool, observer):
     if checkpoint:
         body = jax.checkpoint(body)
     ks = jnp.arange(scenario.n_samples, dtype=jnp.int32)
-    held = scenario.disturbance.sequence(scenario.n_samples, scenario.control_period)
-    start = (_initial_carry(scenario), None if observer is None else observer.init(scenario))
+    if lanes is None:
+        held = scenario.disturbance.sequence(scenario.n_samples, scenario.control_period)
+    observed = None
+    if observer is not None:
+        observed = jax.tree_util.tree_map(_with_lanes(lanes), observer.init(scenario))
+    start = (_initial_carry(scenario, lanes), observed)
     (carry, observed), records = jax.lax.scan(body, start, (ks, held))
     return carry, observed, records
+
+
+# --------------------------------------------------------------------------------------------
+# Batches, laid out with the batch last
+
+
+def batch_axes(scenarios: Scenario, shared=None) -> Scenario:
+    """The ``in_axes`` tree of a batch: 0 for a leaf with a leading batch axis, None for a
+    leaf shared by every member. ``shared`` is a tuple of bools, one per leaf in
+    ``jax.tree_util`` order (see :func:`shared_leaves`); None marks every leaf batched."""
+    leaves, tree = jax.tree_util.tree_flatten(scenarios)
+    shared = (False,) * len(leaves) if shared is None else shared
+    return jax.tree_util.tree_unflatten(tree, [None if sh else 0 for sh in shared])
+
+
+def shared_leaves(scenarios: Scenario) -> tuple[bool, ...]:
+    """Per leaf of a stacked batch (leading axis B), whether all B entries are equal. Tracers
+    (a batch built inside ``jit`` or ``grad``) count as not shared."""
+    out = []
+    for x in jax.tree_util.tree_leaves(scenarios):
+        if isinstance(x, jax.core.Tracer):
+            out.append(False)
+            continue
+        x = np.asarray(x)
+        same = x.ndim > 0 and x.shape[0] > 0 and np.array_equal(x, np.broadcast_to(x[:1], x.shape))
+        out.append(bool(same))
+    return tuple(out)
+
+
+def _batch_size(scenarios: Scenario, axes: Scenario) -> int:
+    sizes = {
+        jnp.shape(x)[0]
+        for x, a in zip(
+            jax.tree_util.tree_leaves(scenarios), _axes_leaves(axes, scenarios), strict=True
+        )
+        if a == 0
+    }
+    if len(sizes) > 1 or not sizes:
+        raise ValueError(f"batch leaves have leading sizes {sorted(sizes)}; expected one size")
+    return sizes.pop()
+
+
+def _axes_leaves(axes, tree) -> list:
+    """``axes`` (a prefix of ``tree`` with 0/None leaves) broadcast to one entry per leaf."""
+    out = []
+    jax.tree_util.tree_map(
+        lambda a, sub: out.extend([a] * len(jax.tree_util.tree_leaves(sub))),
+        axes, tree, is_leaf=lambda a: a is None,
+    )
+    return out
+
+
+def to_lanes(tree, axes):
+    """Move each batched leaf's batch axis (0) to the end; give shared leaves a lane of 1."""
+    return jax.tree_util.tree_map(
+        lambda a, sub: jax.tree_util.tree_map(
+            lambda x: jnp.moveaxis(jnp.asarray(x), 0, -1) if a == 0 else jnp.asarray(x)[..., None],
+            sub,
+        ),
+        axes, tree, is_leaf=lambda a: a is None,
+    )
+
+
+def from_lanes(tree, lanes: int):
+    """Inverse of ``to_lanes`` for loop outputs: the trailing lane axis, broadcast to
+    ``lanes``, becomes the leading batch axis."""
+    return jax.tree_util.tree_map(
+        lambda x: jnp.moveaxis(jnp.broadcast_to(x, x.shape[:-1] + (lanes,)), -1, 0), tree
+    )
+
+
+def _held_lanes(scenarios: Scenario, axes: Scenario):
+    """The disturbance sequences of a batch, (n, ..., lanes), computed per member."""
+    n, d, T = scenarios.n_samples, scenarios.disturbance, scenarios.control_period
+    in_axes = (axes.disturbance, axes.control_period)
+    if all(a is None for a in _axes_leaves(in_axes, (d, T))):
+        return jax.tree_util.tree_map(lambda x: x[..., None], d.sequence(n, T))
+    held = jax.vmap(lambda d, T: d.sequence(n, T), in_axes=in_axes)(d, T)
+    return jax.tree_util.tree_map(lambda x: jnp.moveaxis(x, 0, -1), held)
+
+
+def scan_batch(scenarios: Scenario, axes: Scenario, *, size: int | None = None,
+               record: bool = False, checkpoint: bool = False, observer=None):
+    """Run a batch (leaves batched along axis 0 where ``axes`` says 0, shared where None) in
+    one loop with the batch laid out last. ``size`` is the batch size (needed only when every
+    leaf is shared). Returns ``(final carry, observer state or None, records or None)``, every
+    array with the batch as its leading axis again."""
+    size = _batch_size(scenarios, axes) if size is None else size
+    held = _held_lanes(scenarios, axes)
+    lanes = to_lanes(scenarios, axes)
+    carry, observed, records = _scan(lanes, record, checkpoint, observer, held, size)
+    return from_lanes(carry, size), from_lanes(observed, size), from_lanes(records, size)
 
 
 def rollout(scenario: Scenario, *, record: bool = True, checkpoint: bool = False):
@@ -244,12 +372,12 @@ def summary_of(scenario: Scenario, carry: LoopCarry) -> RunSummary:
     """The ``RunSummary`` of a run from its final carry (sums over ``scenario.n_samples``)."""
     n = scenario.n_samples
     nan_if_bad = lambda x: jnp.where(carry.diverged, jnp.nan, x)  # noqa: E731
-    s = carry.sums
+    s = carry.sums  # (4,), or (B, 4) for a batch
     return RunSummary(
-        mse=nan_if_bad(s[0] / n),
-        mae=nan_if_bad(s[1] / n),
-        max_error=nan_if_bad(s[2]),
-        control_effort=nan_if_bad(s[3] / n),
+        mse=nan_if_bad(s[..., 0] / n),
+        mae=nan_if_bad(s[..., 1] / n),
+        max_error=nan_if_bad(s[..., 2]),
+        control_effort=nan_if_bad(s[..., 3] / n),
         status=_status(carry),
     )
 
@@ -260,25 +388,58 @@ def _summarize(scenario: Scenario, checkpoint: bool = False) -> RunSummary:
 
 
 simulate = jax.jit(_simulate, static_argnames="checkpoint")
-simulate.__doc__ = """Run one scenario and record its ``Trajectory`` (jit-compiled once per structure).
+simulate.__doc__ = """Run one scenario and record its ``Trajectory`` (compiled once per structure).
 
 Args:
     scenario: a ``Scenario`` (``jaxauv.load_scenario`` or ``jaxauv.build_scenario``).
     checkpoint: rematerialise each sample in reverse-mode differentiation.
 """
 
-def _simulate_batch(scenarios: Scenario, checkpoint: bool = False) -> Trajectory:
-    return jax.vmap(functools.partial(_simulate, checkpoint=checkpoint))(scenarios)
+def _simulate_batch(scenarios: Scenario, checkpoint: bool = False, shared=None) -> Trajectory:
+    size, axes = _leading_size(scenarios), batch_axes(scenarios, shared)
+    scenarios = _unbatch_shared(scenarios, axes)
+    carry, _, rec = scan_batch(scenarios, axes, size=size, record=True, checkpoint=checkpoint)
+    return Trajectory(rec.t, rec.state, rec.s, rec.error, rec.tau, rec.gains, _status(carry))
 
 
-def _summarize_batch(scenarios: Scenario, checkpoint: bool = False) -> RunSummary:
-    return jax.vmap(functools.partial(_summarize, checkpoint=checkpoint))(scenarios)
+def _summarize_batch(scenarios: Scenario, checkpoint: bool = False, shared=None) -> RunSummary:
+    size, axes = _leading_size(scenarios), batch_axes(scenarios, shared)
+    scenarios = _unbatch_shared(scenarios, axes)
+    carry, _, _ = scan_batch(scenarios, axes, size=size, checkpoint=checkpoint)
+    return summary_of(scenarios, carry)
 
 
-simulate_batch = jax.jit(_simulate_batch, static_argnames="checkpoint")
-simulate_batch.__doc__ = """Run a batch of scenarios (leaves with a leading axis B, see
-``jaxauv.scenario.stack``) with one compile; returns a ``Trajectory`` with leading axis B.
-A diverging member is flagged in its own ``status`` and leaves the others untouched."""
+def _leading_size(scenarios: Scenario) -> int:
+    return jnp.shape(jax.tree_util.tree_leaves(scenarios)[0])[0]
+
+
+def _unbatch_shared(scenarios: Scenario, axes: Scenario) -> Scenario:
+    """Keep entry 0 of each leaf that ``axes`` marks shared."""
+    return jax.tree_util.tree_map(
+        lambda a, sub: sub if a == 0 else jax.tree_util.tree_map(lambda x: x[0], sub),
+        axes, scenarios, is_leaf=lambda a: a is None,
+    )
+
+
+_simulate_batch_jit = jax.jit(_simulate_batch, static_argnames=("checkpoint", "shared"))
+_summarize_batch_jit = jax.jit(_summarize_batch, static_argnames=("checkpoint", "shared"))
+
+
+def simulate_batch(scenarios: Scenario, checkpoint: bool = False) -> Trajectory:
+    """Run a batch of scenarios (leaves with a leading axis B, see ``jaxauv.scenario.stack``)
+    with one compile; returns a ``Trajectory`` with leading axis B. A diverging member is
+    flagged in its own ``status`` and leaves the others untouched.
+
+    The loop runs with the batch as the last axis of every array; leaves equal across the
+    batch (checked here, on the host) are kept once. Inside ``jit`` or ``grad`` every leaf
+    counts as batched, which computes the same numbers.
+    """
+    return _simulate_batch_jit(scenarios, checkpoint, shared_leaves(scenarios))
+
+
+def summarize_batch(scenarios: Scenario, checkpoint: bool = False) -> RunSummary:
+    """``RunSummary`` of each member of a batch, statistics only (as ``simulate_batch``)."""
+    return _summarize_batch_jit(scenarios, checkpoint, shared_leaves(scenarios))
+
 
 summarize = jax.jit(_summarize, static_argnames="checkpoint")
-summarize_batch = jax.jit(_summarize_batch, static_argnames="checkpoint")

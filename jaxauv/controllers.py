@@ -45,8 +45,8 @@ class PIDGains:
     kd: jax.Array
 
     def matrix(self) -> jax.Array:
-        """Gains as (3, 3) [channel, (kp, ki, kd)]."""
-        return jnp.stack([self.kp, self.ki, self.kd], axis=-1)
+        """Gains as (3, 3) [channel, (kp, ki, kd)] (then any batch lanes)."""
+        return jnp.stack(jnp.broadcast_arrays(self.kp, self.ki, self.kd), axis=1)
 
 
 class PIDMemory(NamedTuple):
@@ -64,7 +64,7 @@ def _pid_terms(memory: PIDMemory, e: jax.Array, T: jax.Array):
     """ec(k) = (e(k) − e(k−1))/T with ec(0) = 0 (eq. 17); Σe includes e(k), not times T."""
     ec = jnp.where(memory.started, (e - memory.e_prev) / T, 0.0)
     e_sum = memory.e_sum + e
-    return ec, e_sum, PIDMemory(e, e_sum, jnp.asarray(True))
+    return ec, e_sum, PIDMemory(e, e_sum, jnp.ones_like(memory.started))
 
 
 def feedback_linearised_torque(model: PlantParams, X: jax.Array, a: jax.Array) -> jax.Array:
@@ -120,8 +120,11 @@ class FuzzyPIDController:
 
     def scheduled_gains(self, e: jax.Array, ec: jax.Array) -> jax.Array:
         """Gains (3, 3) [channel, (kp, ki, kd)] for errors e (3,) and rates ec (3,)."""
-        increments = fuzzy.infer(self.system, self.input_scale[:, 0] * e, self.input_scale[:, 1] * ec)
-        return self.gains.matrix() + self.output_scale * increments
+        # (output, channel) -> (channel, output); any batch lanes stay last.
+        increments = fuzzy.increments(
+            self.system, self.input_scale[:, 0] * e, self.input_scale[:, 1] * ec
+        )
+        return self.gains.matrix() + self.output_scale * jnp.swapaxes(increments, 0, 1)
 
     def step(self, memory: PIDMemory, m: Measurement, T: jax.Array):
         e = tracking_errors(m)
@@ -178,5 +181,6 @@ class BacksteppingController:
                 - k4 * wrap_angle(m.chi - chi_d) / cos_theta - k5 * (r - r_d),
             ]
         )
-        memory = BacksteppingMemory(jnp.stack([u_d, ups_d, chi_d, q_d, r_d]), jnp.asarray(True))
-        return memory, tau, jnp.zeros((3, 3), dtype=tau.dtype)
+        previous = jnp.stack(jnp.broadcast_arrays(u_d, ups_d, chi_d, q_d, r_d))
+        memory = BacksteppingMemory(previous, jnp.ones_like(memory.started))
+        return memory, tau, jnp.zeros((3, 3) + tau.shape[1:], dtype=tau.dtype)

@@ -31,6 +31,7 @@ __all__ = [
     "output_set_strengths",
     "aggregated_output",
     "infer",
+    "increments",
     "paper_rule_indices",
 ]
 
@@ -142,8 +143,12 @@ def _check_choice(name: str, value: object, allowed: tuple[str, ...]) -> None:
 
 
 def _check_system(system: FuzzySystem) -> int:
-    """Refuse inconsistent shapes (static, so safe under tracing); return n."""
-    n = system.input_centres.shape[-1]
+    """Refuse inconsistent shapes (static, so safe under tracing); return n.
+
+    Each field's leading axes must be as documented; trailing axes beyond them are lanes of a
+    batch (``jaxauv.closed_loop`` runs a batch with the batch as the last axis of every leaf).
+    """
+    n = system.input_centres.shape[1] if jnp.ndim(system.input_centres) >= 2 else 0
     expected = {
         "input_universe": (2, 2),
         "input_centres": (2, n),
@@ -160,7 +165,7 @@ def _check_system(system: FuzzySystem) -> int:
             raise ValueError(
                 f"FuzzySystem.{name} is None; the {system.family} family needs shape {shape}"
             )
-        if tuple(jnp.shape(value)) != shape:
+        if tuple(jnp.shape(value))[: len(shape)] != shape:
             raise ValueError(
                 f"FuzzySystem.{name} has shape {tuple(jnp.shape(value))}; expected {shape}"
             )
@@ -176,7 +181,62 @@ def _safe_ratio(num: jax.Array, den: jax.Array, fallback: jax.Array) -> jax.Arra
 
 
 # ---------------------------------------------------------------------------------------
+# Layout. Internally every array puts its fuzzy axes (output, set, rule) first and the query
+# axes (the shape of e and ec: a point, a channel, a batch) after them, so the work is
+# elementwise over contiguous query axes; the public functions move the fuzzy axes last.
+# A parameter's own axes come first too; any axes it has beyond them line up with the
+# query's trailing axes (a batch laid out last, see jaxauv.closed_loop).
+
+
+def _lead(param: jax.Array, own: int, query_ndim: int) -> jax.Array:
+    """``param`` reshaped to broadcast against (param's first ``own`` axes, *query)."""
+    param = jnp.asarray(param)
+    extra = param.ndim - own
+    pad = max(query_ndim - extra, 0)
+    return param.reshape(param.shape[:own] + (1,) * pad + param.shape[own:])
+
+
+def _sum_leading(x: jax.Array) -> jax.Array:
+    """Sum over axis 0 written as adds of its slices: an elementwise loop over the rest, which
+    XLA's CPU backend vectorises (its reduction kernels over leading axes are far slower)."""
+    return functools.reduce(jnp.add, [x[i] for i in range(x.shape[0])])
+
+
+def _max_leading(x: jax.Array) -> jax.Array:
+    return functools.reduce(jnp.maximum, [x[i] for i in range(x.shape[0])])
+
+
+def _contract(weights: jax.Array, values: jax.Array, axes: int) -> jax.Array:
+    """sum over the first ``axes`` axes of weights * values; ``weights`` has those axes only
+    (a matrix-vector product) or those plus lanes lining up with ``values``' trailing ones."""
+    if all(d == 1 for d in weights.shape[axes:]):  # shared weights: a lane axis of size 1
+        return jnp.tensordot(weights.reshape(weights.shape[:axes]), values, axes=axes)
+    w = _lead(weights, axes, values.ndim - axes)
+    return jnp.sum(w * values, axis=tuple(range(axes)))
+
+
+# ---------------------------------------------------------------------------------------
 # Fuzzification
+
+
+def _grades(family: str, centres: jax.Array, widths: jax.Array | None, x: jax.Array) -> jax.Array:
+    """(n, *x.shape) grades of ``x`` in the sets of ``centres`` (n, *lanes)."""
+    x = jnp.asarray(x)
+    c = _lead(centres, 1, x.ndim)
+    if family == "gaussian":
+        if widths is None:
+            raise ValueError("membership: the gaussian family needs widths; got None")
+        return jnp.exp(-0.5 * jnp.square((x - c) / _lead(widths, 1, x.ndim)))
+    n = c.shape[0]
+    # Padding by one unit keeps the end sets' (unused) ramps finite, so their gradients are too.
+    prev = jnp.concatenate([c[:1] - 1.0, c[:-1]], axis=0)
+    nxt = jnp.concatenate([c[1:], c[-1:] + 1.0], axis=0)
+    rising = jnp.clip((x - prev) / (c - prev), 0.0, 1.0)
+    falling = jnp.clip((nxt - x) / (nxt - c), 0.0, 1.0)
+    index = np.arange(n).reshape((n,) + (1,) * (rising.ndim - 1))
+    rising = jnp.where(index == 0, 1.0, rising)
+    falling = jnp.where(index == n - 1, 1.0, falling)
+    return jnp.minimum(rising, falling)
 
 
 def membership(
@@ -196,26 +256,27 @@ def membership(
         for centres spanning the universe and clipped inputs are the SPEC's half triangles).
     """
     _check_choice("family", family, FAMILIES)
-    centres = jnp.asarray(centres)
-    x = jnp.asarray(x)[..., None]
-    if family == "gaussian":
-        if widths is None:
-            raise ValueError("membership: the gaussian family needs widths; got None")
-        return jnp.exp(-0.5 * jnp.square((x - centres) / widths))
-    n = centres.shape[-1]
-    # Padding by one unit keeps the end sets' (unused) ramps finite, so their gradients are too.
-    prev = jnp.concatenate([centres[..., :1] - 1.0, centres[..., :-1]], axis=-1)
-    nxt = jnp.concatenate([centres[..., 1:], centres[..., -1:] + 1.0], axis=-1)
-    rising = jnp.clip((x - prev) / (centres - prev), 0.0, 1.0)
-    falling = jnp.clip((nxt - x) / (nxt - centres), 0.0, 1.0)
-    index = jnp.arange(n)
-    rising = jnp.where(index == 0, 1.0, rising)
-    falling = jnp.where(index == n - 1, 1.0, falling)
-    return jnp.minimum(rising, falling)
+    centres = jnp.moveaxis(jnp.asarray(centres), -1, 0)
+    widths = None if widths is None else jnp.moveaxis(jnp.asarray(widths), -1, 0)
+    return jnp.moveaxis(_grades(family, centres, widths, x), 0, -1)
 
 
 def _widths(widths: jax.Array | None, row: int) -> jax.Array | None:
     return None if widths is None else widths[row]
+
+
+def _activations(system: FuzzySystem, e: jax.Array, ec: jax.Array) -> jax.Array:
+    """(n, n, *query) rule activations [e-set, ec-set]."""
+    _check_system(system)
+    e, ec = jnp.broadcast_arrays(jnp.asarray(e, dtype=float), jnp.asarray(ec, dtype=float))
+    universe = system.input_universe
+    e = jnp.clip(e, universe[0, 0], universe[0, 1])
+    ec = jnp.clip(ec, universe[1, 0], universe[1, 1])
+    mu_e = _grades(system.family, system.input_centres[0], _widths(system.input_widths, 0), e)
+    mu_ec = _grades(system.family, system.input_centres[1], _widths(system.input_widths, 1), ec)
+    if system.tnorm == "min":
+        return jnp.minimum(mu_e[:, None], mu_ec[None, :])
+    return mu_e[:, None] * mu_ec[None, :]
 
 
 def firing_strengths(system: FuzzySystem, e: jax.Array, ec: jax.Array) -> jax.Array:
@@ -229,34 +290,71 @@ def firing_strengths(system: FuzzySystem, e: jax.Array, ec: jax.Array) -> jax.Ar
     Returns:
         (..., n, n) activations, indexed [e-set, ec-set].
     """
-    _check_system(system)
-    e, ec = jnp.broadcast_arrays(jnp.asarray(e, dtype=float), jnp.asarray(ec, dtype=float))
-    universe = system.input_universe
-    e = jnp.clip(e, universe[0, 0], universe[0, 1])
-    ec = jnp.clip(ec, universe[1, 0], universe[1, 1])
-    mu_e = membership(system.family, system.input_centres[0], _widths(system.input_widths, 0), e)
-    mu_ec = membership(system.family, system.input_centres[1], _widths(system.input_widths, 1), ec)
-    if system.tnorm == "min":
-        return jnp.minimum(mu_e[..., :, None], mu_ec[..., None, :])
-    return mu_e[..., :, None] * mu_ec[..., None, :]
+    return jnp.moveaxis(_activations(system, e, ec), (0, 1), (-2, -1))
 
 
 def _set_strengths(system: FuzzySystem, activations: jax.Array) -> jax.Array:
-    # W[o, j] = max_ab activation_ab * rules[o, a, b, j]; (..., 3, n).
-    weighted = activations[..., None, :, :, None] * _supported_rules(system)
-    return jnp.max(weighted, axis=(-3, -2))
+    """W[o, j] = max_ab activation_ab * rules[o, a, b, j]: (3, n, *query).
 
-
-def _supported_rules(system: FuzzySystem) -> jax.Array:
-    """``rules`` with the weights off a static ``rule_support`` set to zero (SPEC: a rule names
-    one consequent set). A set that no rule names then has W = 0, as in the dense max of
-    products >= 0. Kept in array form: a set-by-set version ran the forward pass faster on a
-    CPU batch but made XLA's reverse-mode compile take minutes."""
+    With a static ``rule_support`` each output set's max runs over the rules that name it
+    (49 products per output for the paper's 7x7 table, not 343)."""
+    rules = system.rules
     if system.rule_support is None:
-        return system.rules
-    n = system.rules.shape[-1]
-    mask = np.asarray(system.rule_support)[..., None] == np.arange(n)  # (3, n, n, n), static
-    return jnp.where(mask, system.rules, 0.0)
+        weighted = activations[None, :, :, None] * _lead(rules, 4, activations.ndim - 2)
+        return jnp.max(weighted, axis=(1, 2))
+    return _supported_strengths(system.rule_support, activations, rules)
+
+
+def _support_table(rule_support: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """Static gather indices of a rule table: for output o and set j, the flat indices a*n + b
+    of the rules naming j, padded to the longest list with n*n (a zero row), and a mask."""
+    table = np.asarray(rule_support)
+    n = table.shape[-1]
+    members = [[np.flatnonzero(table[o].ravel() == j) for j in range(n)] for o in range(3)]
+    width = max(1, max(len(m) for row in members for m in row))
+    index = np.full((3, n, width), n * n)
+    for o in range(3):
+        for j in range(n):
+            index[o, j, : len(members[o][j])] = members[o][j]
+    return index, index < n * n
+
+
+def _gathered_strengths(rule_support: tuple, activations: jax.Array, rules: jax.Array):
+    """The same W as ``_supported_strengths`` in array form (a gather and a max over rules):
+    slower to run on a CPU batch, but its derivative compiles in seconds where the unrolled
+    form's takes minutes, so it supplies the derivative."""
+    index, valid = _support_table(rule_support)
+    n = activations.shape[0]
+    q = activations.ndim - 2
+    flat = activations.reshape((n * n,) + activations.shape[2:])
+    flat = jnp.concatenate([flat, jnp.zeros_like(flat[:1])])
+    weights = rules.reshape((3, n * n, n) + rules.shape[4:])
+    o, j = np.arange(3)[:, None, None], np.arange(n)[None, :, None]
+    weights = weights[o, np.minimum(index, n * n - 1), j]  # (3, n, width, *lanes)
+    weights = jnp.where(_lead(valid, 3, weights.ndim - 3), weights, 0.0)
+    terms = flat[index] * _lead(weights, 3, q)  # (3, n, width, *query)
+    return functools.reduce(jnp.maximum, [terms[:, :, k] for k in range(index.shape[-1])])
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
+def _supported_strengths(rule_support: tuple, activations: jax.Array, rules: jax.Array):
+    """W with a static rule table, unrolled: a max over each set's own rules, written as
+    maxima of activation slices, which XLA fuses into one loop over the query axes."""
+    table = np.asarray(rule_support)
+    zero = jnp.zeros_like(activations[0, 0] * rules[0, 0, 0, 0])
+    outputs = []
+    for o in range(3):
+        sets = []
+        for j in range(table.shape[-1]):
+            terms = [activations[a, b] * rules[o, a, b, j] for a, b in np.argwhere(table[o] == j)]
+            sets.append(functools.reduce(jnp.maximum, terms) if terms else zero)
+        outputs.append(jnp.stack(sets))
+    return jnp.stack(outputs)
+
+
+@_supported_strengths.defjvp
+def _supported_strengths_jvp(rule_support, primals, tangents):
+    return jax.jvp(functools.partial(_gathered_strengths, rule_support), primals, tangents)
 
 
 def output_set_strengths(system: FuzzySystem, e: jax.Array, ec: jax.Array) -> jax.Array:
@@ -266,27 +364,39 @@ def output_set_strengths(system: FuzzySystem, e: jax.Array, ec: jax.Array) -> ja
         (..., 3, n): per output (dkp, dki, dkd), per output set. With one-hot rules this is
         the usual max over the rules whose consequent is set j.
     """
-    return _set_strengths(system, firing_strengths(system, e, ec))
+    strengths = _set_strengths(system, _activations(system, e, ec))
+    return jnp.moveaxis(strengths, (0, 1), (-2, -1))
 
 
 # ---------------------------------------------------------------------------------------
 # Aggregation and defuzzification
 
 
-def _output_membership(system: FuzzySystem, y: jax.Array) -> jax.Array:
-    """(3, m, n) grades of output points y (3, m) in each output's n sets."""
-    widths = None if system.output_widths is None else system.output_widths[:, None, :]
-    return membership(system.family, system.output_centres[:, None, :], widths, y)
+def _grid(system: FuzzySystem, m: int) -> jax.Array:
+    """(3, m, *lanes) evenly spaced points spanning each output universe, ends included."""
+    universe = system.output_universe
+    lo, hi = universe[:, 0], universe[:, 1]
+    fractions = np.linspace(0.0, 1.0, m).reshape((m,) + (1,) * (lo.ndim - 1))
+    return lo[:, None] + (hi - lo)[:, None] * fractions
 
 
-def _aggregate(strengths: jax.Array, grades: jax.Array) -> jax.Array:
-    """max_j min(W_j, mu_j(y)): strengths (..., 3, n), grades (3, m, n) -> (..., 3, m).
+def _aggregate(system: FuzzySystem, strengths: jax.Array, y: jax.Array) -> jax.Array:
+    """max_j min(W_j, mu_j(y)): strengths (3, n, *query), y (3, m, *lanes) -> (3, m, *query).
 
-    Reduced one set at a time so no (..., 3, m, n) array is formed (n is static and small).
+    Reduced one set at a time, so no (3, m, n, *query) array is formed (n is static, small).
     """
-    n = grades.shape[-1]
-    clipped = (jnp.minimum(strengths[..., :, j, None], grades[:, :, j]) for j in range(n))
-    return functools.reduce(jnp.maximum, clipped)
+    widths = system.output_widths
+    query_ndim = strengths.ndim - 2
+    out = []
+    for o in range(3):
+        w = None if widths is None else widths[o]
+        grades = _grades(system.family, system.output_centres[o], w, y[o])  # (n, m, *lanes)
+        clipped = (
+            jnp.minimum(strengths[o, j][None], _lead(grades[j], 1, query_ndim))
+            for j in range(grades.shape[0])
+        )
+        out.append(functools.reduce(jnp.maximum, clipped))
+    return jnp.stack(out)
 
 
 def aggregated_output(system: FuzzySystem, e: jax.Array, ec: jax.Array, y: jax.Array) -> jax.Array:
@@ -300,24 +410,32 @@ def aggregated_output(system: FuzzySystem, e: jax.Array, ec: jax.Array, y: jax.A
     Returns:
         (..., 3, m) aggregated membership.
     """
-    strengths = output_set_strengths(system, e, ec)
-    return _aggregate(strengths, _output_membership(system, jnp.asarray(y, dtype=float)))
+    strengths = _set_strengths(system, _activations(system, e, ec))
+    mu = _aggregate(system, strengths, jnp.asarray(y, dtype=float))
+    return jnp.moveaxis(mu, (0, 1), (-2, -1))
 
 
-def _grid(system: FuzzySystem, m: int) -> jax.Array:
-    """(3, m) evenly spaced points spanning each output universe, ends included."""
-    lo, hi = system.output_universe[:, :1], system.output_universe[:, 1:]
-    return lo + (hi - lo) * jnp.linspace(0.0, 1.0, m)
+def _midpoint(system: FuzzySystem, query_ndim: int) -> jax.Array:
+    universe = system.output_universe
+    return _lead(0.5 * (universe[:, 0] + universe[:, 1]), 1, query_ndim)
 
 
-def _midpoint(system: FuzzySystem) -> jax.Array:
-    return jnp.mean(system.output_universe, axis=-1)
+def _weighted_centroid(system: FuzzySystem, mu: jax.Array, y: jax.Array, weights=None):
+    """sum_k w_k mu_k y_k / sum_k w_k mu_k per output, as matrix-vector products over k.
+
+    mu (3, m, *query), y (3, m, *lanes), weights (m,) quadrature weights (None: all ones).
+    """
+    w = jnp.ones(mu.shape[1], mu.dtype) if weights is None else weights
+    area = jnp.stack([jnp.tensordot(w, mu[o], axes=1) for o in range(3)])
+    moment = jnp.stack(
+        [_contract(_lead(w, 1, y[o].ndim - 1) * y[o], mu[o], 1) for o in range(3)]
+    )
+    return _safe_ratio(moment, area, _midpoint(system, mu.ndim - 2))
 
 
 def _discrete_centroid(system: FuzzySystem, strengths: jax.Array) -> jax.Array:
     y = _grid(system, system.resolution)
-    mu = _aggregate(strengths, _output_membership(system, y))
-    return _safe_ratio(jnp.sum(mu * y, axis=-1), jnp.sum(mu, axis=-1), _midpoint(system))
+    return _weighted_centroid(system, _aggregate(system, strengths, y), y)
 
 
 def _triangular_area_moment(
@@ -326,12 +444,12 @@ def _triangular_area_moment(
     """Exact ∫mu dy and ∫y mu dy over the universe of the aggregated triangular set.
 
     Args:
-        centres: (3, n) ascending output centres.
-        universe: (3, 2) output universes.
-        strengths: (..., 3, n) output set activations W.
+        centres: (3, n, *lanes) ascending output centres.
+        universe: (3, 2, *lanes) output universes.
+        strengths: (3, n, *query) output set activations W.
 
     Returns:
-        Two (..., 3) arrays: area and first moment.
+        Two (3, *query) arrays: area and first moment.
 
     On [c_i, c_{i+1}] only sets i and i+1 are non-zero and, with t the local coordinate,
     mu = max(g_a, g_b), g_a = min(W_i, 1 - t) non-increasing, g_b = min(W_{i+1}, t)
@@ -343,8 +461,9 @@ def _triangular_area_moment(
     knot the wrong candidate's derivative. Outside [c_0, c_{n-1}] the shoulders are flat at
     W_0 and W_{n-1}.
     """
-    lo, hi = universe[:, 0], universe[:, 1]
-    left, right = centres[:, :-1], centres[:, 1:]  # (3, n-1)
+    q = strengths.ndim - 2
+    lo, hi = universe[:, 0], universe[:, 1]  # (3, *lanes)
+    left, right = centres[:, :-1], centres[:, 1:]  # (3, n-1, *lanes)
     h = right - left
     # The universe cuts interval i at local coordinates t_lo, t_hi. In the paper's layout a
     # universe end sits exactly on an end centre, where shoulder and interval trade area at
@@ -353,36 +472,34 @@ def _triangular_area_moment(
     # universe) and its one-sided derivative, which is the derivative.
     raw_lo = (lo[:, None] - left) / h
     raw_hi = (hi[:, None] - left) / h
-    t_lo = jnp.where(raw_lo <= 0.0, 0.0, jnp.where(raw_lo <= 1.0, raw_lo, 1.0))[..., None]
-    t_hi = jnp.where(raw_hi >= 1.0, 1.0, jnp.where(raw_hi >= 0.0, raw_hi, 0.0))[..., None]
+    t_lo = _lead(jnp.where(raw_lo <= 0.0, 0.0, jnp.where(raw_lo <= 1.0, raw_lo, 1.0)), 2, q)
+    t_hi = _lead(jnp.where(raw_hi >= 1.0, 1.0, jnp.where(raw_hi >= 0.0, raw_hi, 0.0)), 2, q)
 
     # min(W, mu_j) = min(min(W, 1), mu_j) since grades are <= 1: the kink algebra needs W <= 1.
     strengths = jnp.minimum(strengths, 1.0)
-    w_a, w_b = strengths[..., :-1], strengths[..., 1:]  # (..., 3, n-1)
+    w_a, w_b = strengths[:, :-1], strengths[:, 1:]  # (3, n-1, *query)
     # g_b - g_a rises from -W_i to W_{i+1}; it crosses zero on g_b's slope against g_a's
     # plateau (t* = W_i), on g_a's slope against g_b's plateau (1 - W_{i+1}), or on both
     # slopes (1/2).
     crossing = jnp.where(w_a <= w_b, jnp.minimum(w_a, 0.5), 1.0 - jnp.minimum(w_b, 0.5))
-    knots = jnp.stack(
-        [
-            jnp.zeros_like(w_a),
-            jnp.minimum(1.0 - w_a, crossing),
-            crossing,
-            jnp.maximum(w_b, crossing),
-            jnp.ones_like(w_a),
-        ],
-        axis=-1,
-    )
-    knots = jnp.clip(knots, t_lo, t_hi)  # (..., 3, n-1, 5), still ascending
-    f = jnp.maximum(jnp.minimum(w_a[..., None], 1.0 - knots), jnp.minimum(w_b[..., None], knots))
-    a, b = knots[..., :-1], knots[..., 1:]
-    fa, fb = f[..., :-1], f[..., 1:]
-    dt = b - a
-    area_t = jnp.sum(0.5 * dt * (fa + fb), axis=-1)  # ∫ f dt
-    moment_t = jnp.sum(dt / 6.0 * ((2 * a + b) * fa + (a + 2 * b) * fb), axis=-1)  # ∫ t f dt
-    # y = c_i + h t, dy = h dt.
-    area = jnp.sum(h * area_t, axis=-1)
-    moment = jnp.sum(h * (left * area_t + h * moment_t), axis=-1)
+    knots = [
+        jnp.zeros_like(w_a),
+        jnp.minimum(1.0 - w_a, crossing),
+        crossing,
+        jnp.maximum(w_b, crossing),
+        jnp.ones_like(w_a),
+    ]
+    knots = [jnp.clip(k, t_lo, t_hi) for k in knots]  # still ascending
+    f = [jnp.maximum(jnp.minimum(w_a, 1.0 - k), jnp.minimum(w_b, k)) for k in knots]
+    area_t = moment_t = 0.0
+    for a, b, fa, fb in zip(knots[:-1], knots[1:], f[:-1], f[1:], strict=True):
+        dt = b - a
+        area_t = area_t + 0.5 * dt * (fa + fb)  # ∫ f dt
+        moment_t = moment_t + dt / 6.0 * ((2 * a + b) * fa + (a + 2 * b) * fb)  # ∫ t f dt
+    # y = c_i + h t, dy = h dt; summed over the intervals (axis 1).
+    h, left = _lead(h, 2, q), _lead(left, 2, q)
+    area = _sum_leading(jnp.moveaxis(h * area_t, 1, 0))
+    moment = _sum_leading(jnp.moveaxis(h * (left * area_t + h * moment_t), 1, 0))
 
     # Flat shoulders below c_0 and above c_{n-1}, where those centres lie inside the universe.
     first, last = centres[:, 0], centres[:, -1]
@@ -390,12 +507,13 @@ def _triangular_area_moment(
     left_len = jnp.where(left_end >= lo, left_end - lo, 0.0)
     right_start = jnp.where(last >= lo, last, lo)
     right_len = jnp.where(right_start <= hi, hi - right_start, 0.0)
-    w_first, w_last = strengths[..., 0], strengths[..., -1]
-    area = area + w_first * left_len + w_last * right_len
+    w_first, w_last = strengths[:, 0], strengths[:, -1]
+    lead = lambda x: _lead(x, 1, q)  # noqa: E731
+    area = area + w_first * lead(left_len) + w_last * lead(right_len)
     moment = (
         moment
-        + w_first * left_len * 0.5 * (lo + left_end)
-        + w_last * right_len * 0.5 * (right_start + hi)
+        + w_first * lead(left_len * 0.5 * (lo + left_end))
+        + w_last * lead(right_len * 0.5 * (right_start + hi))
     )
     return area, moment
 
@@ -412,27 +530,24 @@ def _exact_centroid(system: FuzzySystem, strengths: jax.Array) -> jax.Array:
         area, moment = _triangular_area_moment(
             system.output_centres, system.output_universe, strengths
         )
-    else:
-        y = _grid(system, GAUSSIAN_EXACT_POINTS)
-        mu = _aggregate(strengths, _output_membership(system, y))
-        # The grid spacing cancels in the ratio, so unscaled Simpson weights suffice.
-        weights = jnp.asarray(_simpson_weights(GAUSSIAN_EXACT_POINTS), dtype=float)
-        area = jnp.sum(weights * mu, axis=-1)
-        moment = jnp.sum(weights * mu * y, axis=-1)
-    return _safe_ratio(moment, area, _midpoint(system))
+        return _safe_ratio(moment, area, _midpoint(system, strengths.ndim - 2))
+    y = _grid(system, GAUSSIAN_EXACT_POINTS)
+    mu = _aggregate(system, strengths, y)
+    # The grid spacing cancels in the ratio, so unscaled Simpson weights suffice.
+    weights = jnp.asarray(_simpson_weights(GAUSSIAN_EXACT_POINTS), dtype=float)
+    return _weighted_centroid(system, mu, y, weights)
 
 
 def _output_set_centroids(system: FuzzySystem) -> jax.Array:
-    """(3, n) centroid of each output set alone, within its universe."""
-    lo = system.output_universe[:, :1]
-    hi = system.output_universe[:, 1:]
-    centres = system.output_centres
+    """(3, n, *lanes) centroid of each output set alone, within its universe."""
+    universe, centres = system.output_universe, system.output_centres
+    lo, hi = universe[:, :1], universe[:, 1:]  # (3, 1, *lanes)
     if system.family == "triangular":
-        n = centres.shape[-1]
-        one_set = jnp.eye(n, dtype=centres.dtype)[:, None, :]  # (n, 1, n): W = e_j
-        area, moment = _triangular_area_moment(centres, system.output_universe, one_set)
-        fallback = jnp.clip(centres, lo, hi)
-        return _safe_ratio(moment.T, area.T, fallback)
+        n = centres.shape[1]
+        lanes = centres.ndim - 2
+        one_set = np.eye(n).reshape((1, n, n) + (1,) * lanes)  # W[o, i] = [i == j], query j
+        area, moment = _triangular_area_moment(centres, universe, jnp.asarray(one_set, float))
+        return _safe_ratio(moment, area, jnp.clip(centres, lo, hi))
     # Mean of a Gaussian truncated to [lo, hi]: c + sigma (phi(alpha) - phi(beta)) / Z.
     sigma = system.output_widths
     alpha, beta = (lo - centres) / sigma, (hi - centres) / sigma
@@ -443,16 +558,29 @@ def _output_set_centroids(system: FuzzySystem) -> jax.Array:
 
 
 def _centre_of_sets(system: FuzzySystem, activations: jax.Array) -> jax.Array:
-    centroids = _output_set_centroids(system)  # (3, n)
-    rules = system.rules
+    centroids = _output_set_centroids(system)  # (3, n, *lanes)
+    rules = system.rules  # (3, n, n, n, *lanes)
+    midpoint = _midpoint(system, rules.ndim - 4)
     rule_value = _safe_ratio(
-        jnp.sum(rules * centroids[:, None, None, :], axis=-1),
-        jnp.sum(rules, axis=-1),
-        _midpoint(system)[:, None, None],
-    )  # (3, n, n): each rule's consequent as a number
-    num = jnp.sum(activations[..., None, :, :] * rule_value, axis=(-2, -1))
-    den = jnp.sum(activations, axis=(-2, -1))[..., None]
-    return _safe_ratio(num, den, _midpoint(system))
+        jnp.sum(rules * centroids[:, None, None], axis=3),
+        jnp.sum(rules, axis=3),
+        midpoint[:, None, None],
+    )  # (3, n, n, *lanes): each rule's consequent as a number
+    q = activations.ndim - 2
+    num = jnp.stack([_contract(rule_value[o], activations, 2) for o in range(3)])
+    den = _sum_leading(_sum_leading(activations))[None]
+    return _safe_ratio(num, den, _midpoint(system, q))
+
+
+def increments(system: FuzzySystem, e: jax.Array, ec: jax.Array) -> jax.Array:
+    """:func:`infer` with the output axis first: (3, ...) for inputs of shape (...)."""
+    activations = _activations(system, e, ec)
+    if system.defuzz == "centre_of_sets":
+        return _centre_of_sets(system, activations)
+    strengths = _set_strengths(system, activations)
+    if system.defuzz == "exact":
+        return _exact_centroid(system, strengths)
+    return _discrete_centroid(system, strengths)
 
 
 def infer(system: FuzzySystem, e: jax.Array, ec: jax.Array) -> jax.Array:
@@ -486,13 +614,7 @@ def infer(system: FuzzySystem, e: jax.Array, ec: jax.Array) -> jax.Array:
     Returns:
         (..., 3) increments (dkp, dki, dkd).
     """
-    activations = firing_strengths(system, e, ec)
-    if system.defuzz == "centre_of_sets":
-        return _centre_of_sets(system, activations)
-    strengths = _set_strengths(system, activations)
-    if system.defuzz == "exact":
-        return _exact_centroid(system, strengths)
-    return _discrete_centroid(system, strengths)
+    return jnp.moveaxis(increments(system, e, ec), 0, -1)
 
 
 # ---------------------------------------------------------------------------------------

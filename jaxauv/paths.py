@@ -84,7 +84,8 @@ class CustomPath:
     fn: Callable[[jax.Array], jax.Array] = static_field()
 
     def __call__(self, s: jax.Array) -> jax.Array:
-        return jnp.stack(jnp.broadcast_arrays(*self.fn(s))).reshape(3)
+        xyz = jnp.broadcast_arrays(s, *self.fn(s))[1:]
+        return jnp.stack(xyz).reshape((3,) + jnp.shape(s))
 
 
 PATH_KINDS = {
