@@ -48,11 +48,12 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.extend.core import Literal
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from jaxauv import uncertainty as unc
-from jaxauv.closed_loop import Status, observe, summary_of
+from jaxauv.closed_loop import Status, batch_axes, scan_batch, summary_of
 from jaxauv.metrics import safe_norm
 from jaxauv.scenario import Scenario
 
@@ -105,7 +106,7 @@ class _LoopStatistics:
 
     def update(self, observed, k, record, carry):
         last_outside, buffers = observed
-        norm = safe_norm(record.error)
+        norm = safe_norm(record.error, axis=0)
         last_outside = jnp.where(norm > self.threshold, k, last_outside)
         if buffers:
             keep = (k % self.downsample) == 0
@@ -123,14 +124,24 @@ class _LoopStatistics:
         return last_outside, buffers
 
 
-def _run_one(scenario: Scenario, threshold: jax.Array, downsample: int, fields) -> dict:
-    """Per-realisation outputs of one run (traceable, unbatched)."""
-    n = scenario.n_samples
+def _run_batch(scenarios: Scenario, axes, size: int, threshold: jax.Array, downsample: int,
+               fields) -> dict:
+    """Per-realisation outputs of a batch (leading axis ``size`` where ``axes`` is 0, shared
+    where None), run in one loop with the batch laid out last (``closed_loop.scan_batch``)."""
+    n = scenarios.n_samples
     stats = _LoopStatistics(threshold, downsample, -(-n // downsample), tuple(fields))
-    carry, (last_outside, buffers) = observe(scenario, stats)
-    summary = summary_of(scenario, carry)
+    carry, (last_outside, buffers), _ = scan_batch(scenarios, axes, size=size, observer=stats)
+    summary = summary_of(scenarios, carry)
+    finish = functools.partial(_finish, n=n, n_kept=stats.n_kept, downsample=downsample)
+    return jax.vmap(finish, in_axes=(0, 0, 0, 0, axes.control_period))(
+        summary, carry, last_outside, buffers, scenarios.control_period
+    )
+
+
+def _finish(summary, carry, last_outside, buffers, T, *, n: int, n_kept: int,
+            downsample: int) -> dict:
+    """One realisation's outputs from its final carry and loop statistics."""
     diverged = carry.diverged
-    T = scenario.control_period
     settling = jnp.where(diverged, jnp.nan, (last_outside + 1).astype(T.dtype) * T)
     out = {
         "mse": summary.mse,
@@ -143,7 +154,7 @@ def _run_one(scenario: Scenario, threshold: jax.Array, downsample: int, fields) 
         "first_bad": carry.first_bad,
     }
     # Samples from first_bad on hold a frozen state, not a trajectory.
-    sample = jnp.arange(stats.n_kept) * downsample
+    sample = jnp.arange(n_kept) * downsample
     invalid = diverged & (sample >= carry.first_bad)
     for f, b in buffers.items():
         mask = invalid if b.ndim == 1 else invalid[:, None]
@@ -151,20 +162,46 @@ def _run_one(scenario: Scenario, threshold: jax.Array, downsample: int, fields) 
     return out
 
 
+def _index_dependence(fn, example) -> list[bool]:
+    """Per output leaf of ``fn(example)``, whether it depends on ``example``.
+
+    Read off the jaxpr: an equation with any dependent input makes all its outputs dependent
+    (conservative through nested calls), constants and closed-over values do not. A
+    realisation's unchanged parts (the fuzzy system, the path, the gains) then stay shared
+    across the batch instead of being copied per member.
+    """
+    jaxpr = jax.make_jaxpr(fn)(example).jaxpr
+    dependent = set(jaxpr.invars)
+
+    def is_dependent(v) -> bool:
+        return not isinstance(v, Literal) and v in dependent
+
+    for eqn in jaxpr.eqns:
+        if any(is_dependent(v) for v in eqn.invars):
+            dependent.update(eqn.outvars)
+    return [is_dependent(v) for v in jaxpr.outvars]
+
+
 def _sampled_chunk(base, spec, key_data, indices, threshold, *, downsample, fields):
     """Realisations ``indices`` of ``base`` under ``spec``, drawn and run in one program."""
     key = jax.random.wrap_key_data(key_data)
 
     def one(i):
-        scenario, draws = unc.realise(base, spec, unc.realisation_key(key, i))
-        return _run_one(scenario, threshold, downsample, fields) | {"draws": draws}
+        return unc.realise(base, spec, unc.realisation_key(key, i))
 
-    return jax.vmap(one)(indices)
+    tree = jax.tree_util.tree_structure(jax.eval_shape(one, indices[0]))
+    varying = _index_dependence(one, indices[0])
+    axes, _ = jax.tree_util.tree_unflatten(tree, [0 if v else None for v in varying])
+    scenarios, draws = jax.vmap(one, out_axes=(axes, 0))(indices)
+    size = indices.shape[0]
+    return _run_batch(scenarios, axes, size, threshold, downsample, fields) | {"draws": draws}
 
 
 def _given_chunk(batch, threshold, *, downsample, fields):
     """The members of an explicit batch of scenarios."""
-    return jax.vmap(lambda s: _run_one(s, threshold, downsample, fields))(batch)
+    axes = batch_axes(batch)
+    size = jax.tree_util.tree_leaves(batch)[0].shape[0]
+    return _run_batch(batch, axes, size, threshold, downsample, fields)
 
 
 # --------------------------------------------------------------------------------------------
