@@ -320,19 +320,28 @@ def _support_table(rule_support: tuple) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _gathered_strengths(rule_support: tuple, activations: jax.Array, rules: jax.Array):
-    """The same W as ``_supported_strengths`` in array form (a gather and a max over rules):
-    slower to run on a CPU batch, but its derivative compiles in seconds where the unrolled
-    form's takes minutes, so it supplies the derivative."""
+    """The same W as ``_supported_strengths`` in array form: each set's rules picked out by a
+    static one-hot matrix (a matrix product, whose transpose is one too: no gather, whose
+    transpose would be a scatter, serial on a CPU) and a max over them. Slower to run than the
+    unrolled form, but its derivative compiles in seconds where the unrolled form's takes
+    minutes, so it supplies the derivative."""
     index, valid = _support_table(rule_support)
     n = activations.shape[0]
+    pick = np.zeros(index.shape + (n * n,))  # (3, n, width, n*n)
+    o, j, k = np.nonzero(valid)
+    pick[o, j, k, index[o, j, k]] = 1.0
     q = activations.ndim - 2
     flat = activations.reshape((n * n,) + activations.shape[2:])
-    flat = jnp.concatenate([flat, jnp.zeros_like(flat[:1])])
-    weights = rules.reshape((3, n * n, n) + rules.shape[4:])
-    o, j = np.arange(3)[:, None, None], np.arange(n)[None, :, None]
-    weights = weights[o, np.minimum(index, n * n - 1), j]  # (3, n, width, *lanes)
-    weights = jnp.where(_lead(valid, 3, weights.ndim - 3), weights, 0.0)
-    terms = flat[index] * _lead(weights, 3, q)  # (3, n, width, *query)
+    terms = jnp.tensordot(jnp.asarray(pick, flat.dtype), flat, axes=1)  # (3, n, width, *query)
+    # rules[o, a, b, j] at each picked rule: (3, n, width, *lanes).
+    table = rules.reshape((3, n * n, n) + rules.shape[4:])
+    weights = jnp.stack(
+        [
+            jnp.stack([jnp.tensordot(pick[o, jj], table[o, :, jj], axes=1) for jj in range(n)])
+            for o in range(3)
+        ]
+    )
+    terms = terms * _lead(weights, 3, q)
     return functools.reduce(jnp.maximum, [terms[:, :, k] for k in range(index.shape[-1])])
 
 

@@ -48,6 +48,7 @@ from jaxauv._pytree import pytree_dataclass, static_field
 from jaxauv.params import PARAM_NAMES
 from jaxauv.scenario import DEFAULTS as SCENARIO_DEFAULTS
 from jaxauv.scenario import Scenario
+from jaxauv.scenario_file import _is_number, _show  # scenario_file imports this module lazily
 
 STATE_LABELS = ("x", "y", "z", "theta", "psi", "u", "v", "w", "q", "r")
 AXIS_LABELS = ("u", "v", "w", "q", "r")
@@ -362,21 +363,6 @@ _TABLE_KEYS = {
     "initial": ("spread", "distribution"),
 }
 _CONTROLLER_KEYS = tuple(SCENARIO_DEFAULTS["controller"])
-
-
-def _show(value: Any) -> str:
-    if isinstance(value, bool):
-        return f"{value!r} (a boolean)"
-    if isinstance(value, str):
-        return f"{value!r} (a string)"
-    if isinstance(value, dict):
-        return f"{value!r} (a table)"
-    text = repr(value)
-    return text if len(text) <= 80 else text[:77] + "..."
-
-
-def _is_number(x: Any) -> bool:
-    return isinstance(x, numbers.Real) and not isinstance(x, bool)
 
 
 def _is_int(x: Any) -> bool:
