@@ -7,9 +7,10 @@ depend on how the n realisations are cut into chunks. Each chunk is one call of 
 program: the last chunk is padded to the chunk size (the padding realisations are computed and
 dropped), so the shapes never change and the program compiles once.
 
-Per realisation the loop keeps its statistics in the carry (``closed_loop.observe``), not a
-stored trajectory: MSE, MAE, max ‖ε‖, control effort (as ``RunSummary``), the settling time
-and, on request, ‖ε‖ and/or the state every ``downsample``-th sample.
+Per realisation the loop keeps its statistics in the carry (an observer, as in
+``closed_loop.observe``), not a stored trajectory: MSE, MAE, max ‖ε‖, control effort (as
+``RunSummary``), the settling time and, on request, ‖ε‖ and/or the state every
+``downsample``-th sample.
 
 **Settling time** [s]: with threshold δ (default 1 m) and k* the last sample with ‖ε‖ > δ,
 settling time = (k* + 1)·T, the time from which ‖ε‖ stays within δ to the end of the run;
@@ -19,7 +20,8 @@ Diverged runs have NaN in every metric and are counted, never averaged.
 
 **Sharding.** The batch axis of each chunk is split over ``devices`` (default all of
 ``jax.devices()``) with ``jax.shard_map`` over a one-axis ``Mesh``; each device runs the same
-vmapped loop on its slice, so sharded and unsharded results agree. The chunk size is rounded
+loop on its slice (``closed_loop.scan_batch``: the batch laid out last, what the realisations
+share kept once), so sharded and unsharded results agree. The chunk size is rounded
 to a multiple of the device count. Under several hosts, call ``jax.distributed.initialize()``
 in every process first (that is the user's call), then call :func:`montecarlo` with the same
 arguments in every process (SPMD): ``jax.devices()`` then spans all hosts, the chunk's index

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import jaxauv
-from jaxauv import metrics
+from jaxauv import closed_loop, metrics
 from jaxauv.scenario import paper_scenario, stack
 
 SCENARIOS = Path(__file__).parents[1] / "experiments" / "scenarios"
@@ -75,10 +75,28 @@ def test_vmap_equals_separate_runs():
         single = jaxauv.simulate(scenario)
         for name in ("state", "s", "error", "tau", "gains"):
             ours, ref = np.asarray(getattr(batch, name)[i]), np.asarray(getattr(single, name))
-            # vmap changes the layout and XLA's vectorisation, so the last bits differ; the
+            # The batch layout changes XLA's vectorisation, so the last bits differ; the
             # runs agree to 1e-12 relative to each field's scale (issue 2), i.e. the
             # differences stay at rounding level over the whole run instead of growing.
             assert np.abs(ours - ref).max() <= 1e-12 * np.abs(ref).max(), name
+
+
+def test_shared_and_batched_leaves_give_the_same_batch():
+    """summarize_batch keeps leaves equal across the batch once (checked on the host); inside
+    jit every leaf counts as batched. Both give the same numbers, and a batch whose every
+    leaf is shared (identical members) gives the single run's."""
+    scenarios = _eight_scenarios()[:3]
+    batch = stack(scenarios)
+    shared = closed_loop.shared_leaves(batch)
+    assert any(shared) and not all(shared)
+    host = jaxauv.summarize_batch(batch)
+    traced = jax.jit(jaxauv.summarize_batch)(batch)
+    for name in ("mse", "mae", "max_error", "control_effort"):
+        np.testing.assert_allclose(getattr(host, name), getattr(traced, name), rtol=1e-12)
+    same = stack([scenarios[0]] * 3)
+    assert all(closed_loop.shared_leaves(same))
+    alone = jaxauv.summarize(scenarios[0])
+    np.testing.assert_allclose(jaxauv.summarize_batch(same).mse, np.full(3, alone.mse), rtol=1e-12)
 
 
 def test_jit_equals_eager():
