@@ -1,7 +1,7 @@
 """Benchmark of the closed loop (issue 4, "Performance"): prints a table and writes
 ``experiments/results/benchmark.json``.
 
-    python experiments/benchmark.py            # the full run (about 20 minutes on 2 cores)
+    python experiments/benchmark.py            # the full run (about 25 minutes on 2 cores)
     python experiments/benchmark.py --quick    # a smoke run with tiny sizes
 
 Measured on this machine, with compile time excluded (one warm-up call, then the best of
@@ -36,6 +36,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results" / "benchmark.json"
 MODES = ("exact", "centroid")
+# The gradient is also timed through the smooth centre-of-sets scheduler, the one meant for it.
+GRADIENT_MODES = (*MODES, "centre_of_sets")
 MEMORY_EXECUTE_LIMIT = 3 * 2**30  # bytes of XLA temporaries above which a gradient is not run
 
 
@@ -68,7 +70,8 @@ def machine_info() -> dict:
 
 def ellipse_batch(defuzz: str, batch: int, steps: int, seed: int = 0):
     """B paper ellipse fuzzy-PID scenarios (every leaf with axis B), initial states spread
-    around the paper's (as a Monte Carlo over initial conditions would)."""
+    around the paper's (as a Monte Carlo over initial conditions would). The other leaves are
+    equal across the batch, so ``summarize_batch`` keeps them once."""
     import jax
     import jax.numpy as jnp
     import numpy as np
@@ -80,7 +83,9 @@ def ellipse_batch(defuzz: str, batch: int, steps: int, seed: int = 0):
         lambda x: jnp.broadcast_to(jnp.asarray(x), (batch, *jnp.shape(x))), base
     )
     rng = np.random.default_rng(seed)
-    spread = np.array([2.0, 2.0, 1.0, 0.0, 0.2, 0.1, 0.0, 0.0, 0.0, 0.0])
+    # Small enough that the runs follow the path (larger offsets push this controller's
+    # first pitch transient, 1.39 rad unperturbed, past the 1.5 rad divergence limit).
+    spread = np.array([0.5, 0.5, 0.2, 0.0, 0.02, 0.05, 0.0, 0.0, 0.0, 0.0])
     x0 = np.asarray(base.initial_state) + rng.normal(size=(batch, 10)) * spread
     return dataclasses.replace(stacked, initial_state=jnp.asarray(x0, dtype=base.initial_state.dtype))
 
@@ -113,11 +118,35 @@ def part_throughput(batches, steps, repeats) -> list[dict]:
         for b in batches:
             scenarios = ellipse_batch(mode, b, steps)
             t, load = best_time(jaxauv.summarize_batch, scenarios, repeats=repeats)
+            diverged = int(jaxauv.summarize_batch(scenarios).status.diverged.sum())
             rows.append(
                 {"dtype": dtype, "defuzz": mode, "batch": b, "steps": steps, "seconds": t,
-                 "realisation_steps_per_s": b * steps / t, **load}
+                 "realisation_steps_per_s": b * steps / t, "diverged": diverged, **load}
             )
             print(f"  jax {dtype} {mode:8s} B={b:6d}: {b * steps / t:12,.0f} rs/s", flush=True)
+    return rows
+
+
+def part_montecarlo(n, steps) -> list[dict]:
+    """``jaxauv.montecarlo`` end to end (draw, run, statistics, copy to the host), one chunk of
+    n realisations of the paper ellipse under the default uncertainty; compile excluded (a
+    first call with another seed compiles)."""
+    import jaxauv
+    from jaxauv.scenario import paper_scenario
+
+    rows = []
+    for mode in MODES:
+        base = paper_scenario("ellipse", "fuzzy", duration=steps * 0.05, fuzzy={"defuzz": mode})
+        jaxauv.montecarlo(base, n, 0, chunk_size=n)
+        before = os.getloadavg()
+        result = jaxauv.montecarlo(base, n, 1, chunk_size=n)
+        rows.append(
+            {"defuzz": mode, "n": n, "steps": steps, "run_seconds": result.run_time,
+             "realisation_steps_per_s": n * steps / result.run_time,
+             "failures": result.failures, "load_before": before, "load_after": os.getloadavg()}
+        )
+        print(f"  montecarlo {mode:8s} n={n}: {rows[-1]['realisation_steps_per_s']:12,.0f} rs/s",
+              flush=True)
     return rows
 
 
@@ -219,14 +248,15 @@ def part_fuzzy(n_jax, n_skfuzzy, repeats) -> list[dict]:
 def part_compile(horizons, batch) -> list[dict]:
     import jax
 
-    from jaxauv.closed_loop import _summarize_batch
+    from jaxauv.closed_loop import _summarize_batch, shared_leaves
 
     rows = []
     for mode in MODES:
         for steps in horizons:
             scenarios = ellipse_batch(mode, batch, steps)
             start = time.perf_counter()
-            jax.jit(_summarize_batch).lower(scenarios).compile()  # a fresh jit: no cache
+            program = jax.jit(_summarize_batch, static_argnames=("checkpoint", "shared"))
+            program.lower(scenarios, False, shared_leaves(scenarios)).compile()  # no cache
             rows.append({"defuzz": mode, "steps": steps, "batch": batch,
                          "compile_seconds": time.perf_counter() - start, "load": os.getloadavg()})
             print(f"  compile {mode:8s} {steps:6d} steps: {rows[-1]['compile_seconds']:.2f} s", flush=True)
@@ -252,24 +282,37 @@ def _gain_loss(scenarios, checkpoint=False):
 
 def part_gradient(batch, steps, repeats) -> list[dict]:
     rows = []
-    for mode in MODES:
+    for mode in GRADIENT_MODES:
         forward, vag, gains = _gain_loss(ellipse_batch(mode, batch, steps))
         tf, lf = best_time(forward, gains, repeats=repeats)
         tg, lg = best_time(vag, gains, repeats=repeats)
         rows.append({"defuzz": mode, "batch": batch, "steps": steps, "forward_seconds": tf,
                      "value_and_grad_seconds": tg, "ratio": tg / tf, "load_forward": lf,
                      "load_value_and_grad": lg})
-        print(f"  value_and_grad/forward {mode:8s}: {tg / tf:.2f}", flush=True)
+        print(f"  value_and_grad/forward {mode:14s}: {tg / tf:.2f}", flush=True)
     return rows
+
+
+def peak_rss_mib() -> float:
+    """This process's peak resident set size [MiB]: VmHWM, which exec resets (``ru_maxrss``
+    does not: a child started by ``subprocess`` inherits its parent's peak)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 def part_memory(batch, steps, checkpoint: bool, mode: str) -> dict:
     """One gradient in this (fresh) process: peak RSS and XLA's own memory estimate."""
     import jax
 
-    start_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    start_rss = peak_rss_mib()
     _, vag, gains = _gain_loss(ellipse_batch(mode, batch, steps), checkpoint=checkpoint)
     compiled = vag.lower(gains).compile()
+    compiled_rss = peak_rss_mib()
     analysis = compiled.memory_analysis()
     temp = getattr(analysis, "temp_size_in_bytes", 0)
     # The machine is shared: run the gradient only where XLA's own estimate leaves room.
@@ -279,11 +322,11 @@ def part_memory(batch, steps, checkpoint: bool, mode: str) -> dict:
         start = time.perf_counter()
         jax.block_until_ready(compiled(gains))
         seconds = time.perf_counter() - start
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
     return {
         "defuzz": mode, "batch": batch, "steps": steps, "checkpoint": checkpoint,
         "executed": execute,
-        "peak_rss_mib": peak / 1024, "rss_before_mib": start_rss / 1024,
+        "peak_rss_mib": peak_rss_mib(), "rss_before_mib": start_rss,
+        "rss_after_compile_mib": compiled_rss,
         "xla_temp_mib": getattr(analysis, "temp_size_in_bytes", 0) / 2**20,
         "xla_argument_mib": getattr(analysis, "argument_size_in_bytes", 0) / 2**20,
         "seconds": seconds, "load": os.getloadavg(),
@@ -308,11 +351,11 @@ def _sizes(quick: bool) -> dict:
     if quick:
         return {"batches": [1, 64], "steps": 20, "numpy_steps": 3, "repeats": 1,
                 "fuzzy_points": 4096, "skfuzzy_points": 20, "horizons": [50, 100],
-                "grad_batch": 8, "grad_steps": 20, "mem_batch": 8, "mem_steps": 40}
+                "grad_batch": 8, "grad_steps": 20, "mem_batch": 8, "mem_steps": 40, "mc_n": 64}
     return {"batches": [1, 64, 1024, 4096, 16384], "steps": 200, "numpy_steps": 20,
             "repeats": 2, "fuzzy_points": 65536, "skfuzzy_points": 100,
             "horizons": [1000, 10000], "grad_batch": 64, "grad_steps": 400,
-            "mem_batch": 256, "mem_steps": 4000}
+            "mem_batch": 256, "mem_steps": 4000, "mc_n": 4096}
 
 
 def table(results: dict) -> str:
@@ -325,6 +368,9 @@ def table(results: dict) -> str:
         np_col = f"{np_rate:10,.0f}" if np_rate else ""
         lines.append(f"{r['dtype']:8s} {r['defuzz']:9s} {r['batch']:6d} "
                      f"{r['realisation_steps_per_s']:12,.0f} {np_col:>10s} {ratio}")
+    for r in results.get("montecarlo", []):
+        lines.append(f"jaxauv.montecarlo {r['defuzz']:9s} n={r['n']}: "
+                     f"{r['realisation_steps_per_s']:12,.0f} rs/s ({r['failures']} failed)")
     lines.append("fuzzy scheduler alone, points/s")
     for r in results["fuzzy"]:
         lines.append(f"  {r['defuzz']:9s} jax {r['points_per_s']:12,.0f}  skfuzzy "
@@ -334,7 +380,7 @@ def table(results: dict) -> str:
         lines.append(f"  {r['defuzz']:9s} {r['steps']:6d} steps: {r['compile_seconds']:.2f}")
     lines.append("value_and_grad / forward")
     for r in results["gradient"]:
-        lines.append(f"  {r['defuzz']:9s} B={r['batch']} {r['steps']} steps: {r['ratio']:.2f}")
+        lines.append(f"  {r['defuzz']:14s} B={r['batch']} {r['steps']} steps: {r['ratio']:.2f}")
     lines.append("gradient peak memory")
     for r in results["memory"]:
         rss = f"RSS {r['peak_rss_mib']:.0f} MiB" if r["executed"] else "not run (estimate too big)"
@@ -368,6 +414,8 @@ def main(argv=None) -> int:
     results["throughput"] = part_throughput(z["batches"], z["steps"], z["repeats"])
     print("float32 throughput (subprocess, x64 off)", flush=True)
     results["throughput"] += _subprocess(["--part", "throughput", "--x64", "0", *quick])
+    print("jaxauv.montecarlo", flush=True)
+    results["montecarlo"] = part_montecarlo(z["mc_n"], z["steps"])
     print("NumPy baseline", flush=True)
     results["numpy"] = part_numpy(z["batches"], z["numpy_steps"], max(1, z["repeats"] - 1))
     print("fuzzy scheduler", flush=True)
