@@ -202,10 +202,6 @@ def _sum_leading(x: jax.Array) -> jax.Array:
     return functools.reduce(jnp.add, [x[i] for i in range(x.shape[0])])
 
 
-def _max_leading(x: jax.Array) -> jax.Array:
-    return functools.reduce(jnp.maximum, [x[i] for i in range(x.shape[0])])
-
-
 def _contract(weights: jax.Array, values: jax.Array, axes: int) -> jax.Array:
     """sum over the first ``axes`` axes of weights * values; ``weights`` has those axes only
     (a matrix-vector product) or those plus lanes lining up with ``values``' trailing ones."""
@@ -306,8 +302,8 @@ def _set_strengths(system: FuzzySystem, activations: jax.Array) -> jax.Array:
 
 
 def _support_table(rule_support: tuple) -> tuple[np.ndarray, np.ndarray]:
-    """Static gather indices of a rule table: for output o and set j, the flat indices a*n + b
-    of the rules naming j, padded to the longest list with n*n (a zero row), and a mask."""
+    """For output o and set j of a static rule table, the flat indices a*n + b of the rules
+    naming j, padded to the longest list (with n*n), and the mask of the real entries."""
     table = np.asarray(rule_support)
     n = table.shape[-1]
     members = [[np.flatnonzero(table[o].ravel() == j) for j in range(n)] for o in range(3)]
@@ -323,8 +319,8 @@ def _gathered_strengths(rule_support: tuple, activations: jax.Array, rules: jax.
     """The same W as ``_supported_strengths`` in array form: each set's rules picked out by a
     static one-hot matrix (a matrix product, whose transpose is one too: no gather, whose
     transpose would be a scatter, serial on a CPU) and a max over them. Slower to run than the
-    unrolled form, but its derivative compiles in seconds where the unrolled form's takes
-    minutes, so it supplies the derivative."""
+    unrolled form, but its reverse-mode derivative compiles several times faster (through the
+    closed loop, seconds instead of tens of seconds to minutes), so it supplies the derivative."""
     index, valid = _support_table(rule_support)
     n = activations.shape[0]
     pick = np.zeros(index.shape + (n * n,))  # (3, n, width, n*n)
