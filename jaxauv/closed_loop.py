@@ -22,9 +22,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxauv._lanes import sum_leading
 from jaxauv._pytree import pytree_dataclass
 from jaxauv.controllers import Measurement
 from jaxauv.guidance import desired_surge, guidance
+from jaxauv.metrics import safe_norm
 from jaxauv.plant import dynamics, flow_angles
 from jaxauv.scenario import Scenario
 
@@ -146,7 +148,8 @@ def _sample_step(scenario: Scenario, carry: LoopCarry, inputs):
 
     # A sum is finite only if every term is (NaN and inf propagate).
     valid = (
-        jnp.isfinite(_sum0(X_next) + s_next + _sum0(tau)) & (jnp.abs(X_next[3]) < THETA_LIMIT)
+        jnp.isfinite(sum_leading(X_next) + s_next + sum_leading(tau))
+        & (jnp.abs(X_next[3]) < THETA_LIMIT)
     )
     newly_bad = ~valid & ~carry.diverged
     diverged = carry.diverged | ~valid
@@ -154,14 +157,14 @@ def _sample_step(scenario: Scenario, carry: LoopCarry, inputs):
     keep = lambda new, old: jax.tree_util.tree_map(  # noqa: E731
         lambda a, b: jnp.where(diverged, b, a), new, old
     )
-    err_norm_sq = _sum0(g.error * g.error)
-    err_norm = _norm0(g.error)
+    err_norm_sq = sum_leading(g.error * g.error)
+    err_norm = safe_norm(g.error, axis=0)
     sums = jnp.stack(
         [
             carry.sums[0] + err_norm_sq,
             carry.sums[1] + err_norm,
             jnp.maximum(carry.sums[2], err_norm),
-            carry.sums[3] + _sum0(tau * tau),
+            carry.sums[3] + sum_leading(tau * tau),
         ]
     )
     new_carry = LoopCarry(
@@ -173,19 +176,6 @@ def _sample_step(scenario: Scenario, carry: LoopCarry, inputs):
         sums=sums,
     )
     return new_carry, SampleRecord(t, X, s, g.error, tau, gains)
-
-
-def _sum0(x: jax.Array) -> jax.Array:
-    """Sum over the leading (per-realisation) axis as adds of its rows: elementwise over the
-    lanes, where XLA's CPU reduction kernels over a leading axis are slow."""
-    return functools.reduce(jnp.add, [x[i] for i in range(x.shape[0])])
-
-
-def _norm0(x: jax.Array) -> jax.Array:
-    """``safe_norm`` over the leading axis (norm 0 with gradient 0 at the origin)."""
-    sq = _sum0(x * x)
-    positive = sq > 0
-    return jnp.where(positive, jnp.sqrt(jnp.where(positive, sq, 1.0)), 0.0)
 
 
 def _with_lanes(lanes: int | None):
@@ -269,37 +259,28 @@ def shared_leaves(scenarios: Scenario) -> tuple[bool, ...]:
     return tuple(out)
 
 
+def _per_leaf(f, axes, tree):
+    """``tree`` with ``f(leaf, batched)`` at each leaf, ``batched`` from ``axes`` (a prefix of
+    ``tree`` with 0/None leaves, as vmap's ``in_axes``)."""
+    return jax.tree_util.tree_map(
+        lambda a, sub: jax.tree_util.tree_map(lambda x: f(x, a == 0), sub),
+        axes, tree, is_leaf=lambda a: a is None,
+    )
+
+
 def _batch_size(scenarios: Scenario, axes: Scenario) -> int:
-    sizes = {
-        jnp.shape(x)[0]
-        for x, a in zip(
-            jax.tree_util.tree_leaves(scenarios), _axes_leaves(axes, scenarios), strict=True
-        )
-        if a == 0
-    }
-    if len(sizes) > 1 or not sizes:
+    sized = _per_leaf(lambda x, batched: jnp.shape(x)[0] if batched else None, axes, scenarios)
+    sizes = set(jax.tree_util.tree_leaves(sized))
+    if len(sizes) != 1:
         raise ValueError(f"batch leaves have leading sizes {sorted(sizes)}; expected one size")
     return sizes.pop()
 
 
-def _axes_leaves(axes, tree) -> list:
-    """``axes`` (a prefix of ``tree`` with 0/None leaves) broadcast to one entry per leaf."""
-    out = []
-    jax.tree_util.tree_map(
-        lambda a, sub: out.extend([a] * len(jax.tree_util.tree_leaves(sub))),
-        axes, tree, is_leaf=lambda a: a is None,
-    )
-    return out
-
-
 def to_lanes(tree, axes):
     """Move each batched leaf's batch axis (0) to the end; give shared leaves a lane of 1."""
-    return jax.tree_util.tree_map(
-        lambda a, sub: jax.tree_util.tree_map(
-            lambda x: jnp.moveaxis(jnp.asarray(x), 0, -1) if a == 0 else jnp.asarray(x)[..., None],
-            sub,
-        ),
-        axes, tree, is_leaf=lambda a: a is None,
+    return _per_leaf(
+        lambda x, batched: jnp.moveaxis(x, 0, -1) if batched else jnp.asarray(x)[..., None],
+        axes, tree,
     )
 
 
@@ -315,7 +296,7 @@ def _held_lanes(scenarios: Scenario, axes: Scenario):
     """The disturbance sequences of a batch, (n, ..., lanes), computed per member."""
     n, d, T = scenarios.n_samples, scenarios.disturbance, scenarios.control_period
     in_axes = (axes.disturbance, axes.control_period)
-    if all(a is None for a in _axes_leaves(in_axes, (d, T))):
+    if not any(jax.tree_util.tree_leaves(_per_leaf(lambda x, batched: batched, in_axes, (d, T)))):
         return jax.tree_util.tree_map(lambda x: x[..., None], d.sequence(n, T))
     held = jax.vmap(lambda d, T: d.sequence(n, T), in_axes=in_axes)(d, T)
     return jax.tree_util.tree_map(lambda x: jnp.moveaxis(x, 0, -1), held)
@@ -415,10 +396,7 @@ def _leading_size(scenarios: Scenario) -> int:
 
 def _unbatch_shared(scenarios: Scenario, axes: Scenario) -> Scenario:
     """Keep entry 0 of each leaf that ``axes`` marks shared."""
-    return jax.tree_util.tree_map(
-        lambda a, sub: sub if a == 0 else jax.tree_util.tree_map(lambda x: x[0], sub),
-        axes, scenarios, is_leaf=lambda a: a is None,
-    )
+    return _per_leaf(lambda x, batched: x if batched else x[0], axes, scenarios)
 
 
 _simulate_batch_jit = jax.jit(_simulate_batch, static_argnames=("checkpoint", "shared"))

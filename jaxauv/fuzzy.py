@@ -21,6 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import ndtr
 
+from jaxauv._lanes import sum_leading
 from jaxauv._pytree import pytree_dataclass, static_field
 
 __all__ = [
@@ -194,12 +195,6 @@ def _lead(param: jax.Array, own: int, query_ndim: int) -> jax.Array:
     extra = param.ndim - own
     pad = max(query_ndim - extra, 0)
     return param.reshape(param.shape[:own] + (1,) * pad + param.shape[own:])
-
-
-def _sum_leading(x: jax.Array) -> jax.Array:
-    """Sum over axis 0 written as adds of its slices: an elementwise loop over the rest, which
-    XLA's CPU backend vectorises (its reduction kernels over leading axes are far slower)."""
-    return functools.reduce(jnp.add, [x[i] for i in range(x.shape[0])])
 
 
 def _contract(weights: jax.Array, values: jax.Array, axes: int) -> jax.Array:
@@ -503,8 +498,8 @@ def _triangular_area_moment(
         moment_t = moment_t + dt / 6.0 * ((2 * a + b) * fa + (a + 2 * b) * fb)  # ∫ t f dt
     # y = c_i + h t, dy = h dt; summed over the intervals (axis 1).
     h, left = _lead(h, 2, q), _lead(left, 2, q)
-    area = _sum_leading(jnp.moveaxis(h * area_t, 1, 0))
-    moment = _sum_leading(jnp.moveaxis(h * (left * area_t + h * moment_t), 1, 0))
+    area = sum_leading(jnp.moveaxis(h * area_t, 1, 0))
+    moment = sum_leading(jnp.moveaxis(h * (left * area_t + h * moment_t), 1, 0))
 
     # Flat shoulders below c_0 and above c_{n-1}, where those centres lie inside the universe.
     first, last = centres[:, 0], centres[:, -1]
@@ -573,7 +568,7 @@ def _centre_of_sets(system: FuzzySystem, activations: jax.Array) -> jax.Array:
     )  # (3, n, n, *lanes): each rule's consequent as a number
     q = activations.ndim - 2
     num = jnp.stack([_contract(rule_value[o], activations, 2) for o in range(3)])
-    den = _sum_leading(_sum_leading(activations))[None]
+    den = sum_leading(sum_leading(activations))[None]
     return _safe_ratio(num, den, _midpoint(system, q))
 
 

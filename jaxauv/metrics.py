@@ -5,10 +5,14 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from jaxauv._lanes import sum_leading
+
 
 def safe_norm(x: jax.Array, axis: int = -1) -> jax.Array:
-    """Euclidean norm whose gradient at 0 is 0 rather than NaN (double-where)."""
-    sq = jnp.sum(x * x, axis=axis)
+    """Euclidean norm whose gradient at 0 is 0 rather than NaN (double-where). Over axis 0
+    (a vector laid out before batch lanes, as inside the loop) the squares are summed as adds
+    of rows, which XLA:CPU vectorises over the lanes."""
+    sq = sum_leading(x * x) if axis == 0 else jnp.sum(x * x, axis=axis)
     positive = sq > 0
     return jnp.where(positive, jnp.sqrt(jnp.where(positive, sq, 1.0)), 0.0)
 

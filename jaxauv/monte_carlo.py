@@ -126,10 +126,11 @@ class _LoopStatistics:
         return last_outside, buffers
 
 
-def _run_batch(scenarios: Scenario, axes, size: int, threshold: jax.Array, downsample: int,
-               fields) -> dict:
+def _run_batch(scenarios: Scenario, axes, size: int | None, threshold: jax.Array,
+               downsample: int, fields) -> dict:
     """Per-realisation outputs of a batch (leading axis ``size`` where ``axes`` is 0, shared
-    where None), run in one loop with the batch laid out last (``closed_loop.scan_batch``)."""
+    where None; ``size`` None: read off the batched leaves), run in one loop with the batch
+    laid out last (``closed_loop.scan_batch``)."""
     n = scenarios.n_samples
     stats = _LoopStatistics(threshold, downsample, -(-n // downsample), tuple(fields))
     carry, (last_outside, buffers), _ = scan_batch(scenarios, axes, size=size, observer=stats)
@@ -164,15 +165,16 @@ def _finish(summary, carry, last_outside, buffers, T, *, n: int, n_kept: int,
     return out
 
 
-def _index_dependence(fn, example) -> list[bool]:
-    """Per output leaf of ``fn(example)``, whether it depends on ``example``.
+def _index_dependence(fn, example):
+    """``fn(example)``'s output structure with, at each leaf, whether it depends on ``example``.
 
     Read off the jaxpr: an equation with any dependent input makes all its outputs dependent
     (conservative through nested calls), constants and closed-over values do not. A
     realisation's unchanged parts (the fuzzy system, the path, the gains) then stay shared
     across the batch instead of being copied per member.
     """
-    jaxpr = jax.make_jaxpr(fn)(example).jaxpr
+    closed, shapes = jax.make_jaxpr(fn, return_shape=True)(example)
+    jaxpr = closed.jaxpr
     dependent = set(jaxpr.invars)
 
     def is_dependent(v) -> bool:
@@ -181,7 +183,8 @@ def _index_dependence(fn, example) -> list[bool]:
     for eqn in jaxpr.eqns:
         if any(is_dependent(v) for v in eqn.invars):
             dependent.update(eqn.outvars)
-    return [is_dependent(v) for v in jaxpr.outvars]
+    tree = jax.tree_util.tree_structure(shapes)
+    return jax.tree_util.tree_unflatten(tree, [is_dependent(v) for v in jaxpr.outvars])
 
 
 def _sampled_chunk(base, spec, key_data, indices, threshold, *, downsample, fields):
@@ -191,9 +194,8 @@ def _sampled_chunk(base, spec, key_data, indices, threshold, *, downsample, fiel
     def one(i):
         return unc.realise(base, spec, unc.realisation_key(key, i))
 
-    tree = jax.tree_util.tree_structure(jax.eval_shape(one, indices[0]))
-    varying = _index_dependence(one, indices[0])
-    axes, _ = jax.tree_util.tree_unflatten(tree, [0 if v else None for v in varying])
+    varying, _ = _index_dependence(one, indices[0])
+    axes = jax.tree_util.tree_map(lambda v: 0 if v else None, varying)
     scenarios, draws = jax.vmap(one, out_axes=(axes, 0))(indices)
     size = indices.shape[0]
     return _run_batch(scenarios, axes, size, threshold, downsample, fields) | {"draws": draws}
@@ -201,9 +203,7 @@ def _sampled_chunk(base, spec, key_data, indices, threshold, *, downsample, fiel
 
 def _given_chunk(batch, threshold, *, downsample, fields):
     """The members of an explicit batch of scenarios."""
-    axes = batch_axes(batch)
-    size = jax.tree_util.tree_leaves(batch)[0].shape[0]
-    return _run_batch(batch, axes, size, threshold, downsample, fields)
+    return _run_batch(batch, batch_axes(batch), None, threshold, downsample, fields)
 
 
 # --------------------------------------------------------------------------------------------
