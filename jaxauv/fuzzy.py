@@ -19,9 +19,10 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.custom_derivatives import SymbolicZero
 from jax.scipy.special import ndtr
 
-from jaxauv._lanes import sum_leading
+from jaxauv._lanes import rows, sum_leading
 from jaxauv._pytree import pytree_dataclass, static_field
 
 __all__ = [
@@ -296,44 +297,20 @@ def _set_strengths(system: FuzzySystem, activations: jax.Array) -> jax.Array:
     return _supported_strengths(system.rule_support, activations, rules)
 
 
-def _support_table(rule_support: tuple) -> tuple[np.ndarray, np.ndarray]:
-    """For output o and set j of a static rule table, the flat indices a*n + b of the rules
-    naming j, padded to the longest list (with n*n), and the mask of the real entries."""
-    table = np.asarray(rule_support)
-    n = table.shape[-1]
-    members = [[np.flatnonzero(table[o].ravel() == j) for j in range(n)] for o in range(3)]
-    width = max(1, max(len(m) for row in members for m in row))
-    index = np.full((3, n, width), n * n)
-    for o in range(3):
-        for j in range(n):
-            index[o, j, : len(members[o][j])] = members[o][j]
-    return index, index < n * n
+def _rule_terms(table: np.ndarray, o: int, j: int) -> list[tuple[int, int]]:
+    return [tuple(ab) for ab in np.argwhere(table[o] == j)]
 
 
-def _gathered_strengths(rule_support: tuple, activations: jax.Array, rules: jax.Array):
-    """The same W as ``_supported_strengths`` in array form: each set's rules picked out by a
-    static one-hot matrix (a matrix product, whose transpose is one too: no gather, whose
-    transpose would be a scatter, serial on a CPU) and a max over them. Slower to run than the
-    unrolled form, but its reverse-mode derivative compiles several times faster (through the
-    closed loop, seconds instead of tens of seconds to minutes), so it supplies the derivative."""
-    index, valid = _support_table(rule_support)
+def _rule_rows(activations: jax.Array) -> np.ndarray:
+    """The (n, n) activation arrays of (n, n, *query) as an object array, split off by one
+    ``lax.split`` (for tangents: its transpose is one concatenate, where that of n * n slices
+    pads each back to the full shape and adds them all)."""
     n = activations.shape[0]
-    pick = np.zeros(index.shape + (n * n,))  # (3, n, width, n*n)
-    o, j, k = np.nonzero(valid)
-    pick[o, j, k, index[o, j, k]] = 1.0
-    q = activations.ndim - 2
-    flat = activations.reshape((n * n,) + activations.shape[2:])
-    terms = jnp.tensordot(jnp.asarray(pick, flat.dtype), flat, axes=1)  # (3, n, width, *query)
-    # rules[o, a, b, j] at each picked rule: (3, n, width, *lanes).
-    table = rules.reshape((3, n * n, n) + rules.shape[4:])
-    weights = jnp.stack(
-        [
-            jnp.stack([jnp.tensordot(pick[o, jj], table[o, :, jj], axes=1) for jj in range(n)])
-            for o in range(3)
-        ]
-    )
-    terms = terms * _lead(weights, 3, q)
-    return functools.reduce(jnp.maximum, [terms[:, :, k] for k in range(index.shape[-1])])
+    flat = rows(activations.reshape((n * n,) + activations.shape[2:]))
+    table = np.empty((n, n), dtype=object)
+    for k, row in enumerate(flat):
+        table[divmod(k, n)] = row
+    return table
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
@@ -346,15 +323,52 @@ def _supported_strengths(rule_support: tuple, activations: jax.Array, rules: jax
     for o in range(3):
         sets = []
         for j in range(table.shape[-1]):
-            terms = [activations[a, b] * rules[o, a, b, j] for a, b in np.argwhere(table[o] == j)]
+            terms = [activations[a, b] * rules[o, a, b, j] for a, b in _rule_terms(table, o, j)]
             sets.append(functools.reduce(jnp.maximum, terms) if terms else zero)
         outputs.append(jnp.stack(sets))
     return jnp.stack(outputs)
 
 
-@_supported_strengths.defjvp
+@functools.partial(_supported_strengths.defjvp, symbolic_zeros=True)
 def _supported_strengths_jvp(rule_support, primals, tangents):
-    return jax.jvp(functools.partial(_gathered_strengths, rule_support), primals, tangents)
+    """Each W_j moves with its largest term, equal largest terms sharing alike (as the
+    derivative of ``jnp.max`` does, and central differences across that kink): the tangent is
+    a masked sum of the terms' tangents, so its transpose (what a gradient runs) is one
+    select per term. (The autodiff of the unrolled maxima compiles several times slower
+    through the closed loop; a chain of selects transposes to a chain as long as the rule
+    list; a one-hot matrix form runs its transpose tens of times slower than the forward.)"""
+    activations, rules = primals
+    d_act, d_rules = (None if type(t) is SymbolicZero else t for t in tangents)
+    table = np.asarray(rule_support)
+    act = activations  # primal rows by slicing, which fuses better than a split
+    d_act = None if d_act is None else _rule_rows(d_act)
+    zero = jnp.zeros_like(act[0, 0] * rules[0, 0, 0, 0])
+    values, slopes = [], []
+    for o in range(3):
+        for j in range(table.shape[-1]):
+            members = _rule_terms(table, o, j)
+            terms = [act[a, b] * rules[o, a, b, j] for a, b in members]
+            if not terms:
+                values.append(zero)
+                slopes.append(zero)
+                continue
+            best = functools.reduce(jnp.maximum, terms)
+            slope = count = zero
+            for term, (a, b) in zip(terms, members, strict=True):
+                parts = []
+                if d_act is not None:
+                    parts.append(d_act[a, b] * rules[o, a, b, j])
+                if d_rules is not None:
+                    parts.append(act[a, b] * d_rules[o, a, b, j])
+                tie = term == best
+                count = count + tie
+                if parts:
+                    slope = slope + jnp.where(tie, functools.reduce(jnp.add, parts), 0.0)
+            slope = slope / count
+            values.append(best)
+            slopes.append(slope)
+    shape = (3, table.shape[-1]) + zero.shape
+    return jnp.stack(values).reshape(shape), jnp.stack(slopes).reshape(shape)
 
 
 def output_set_strengths(system: FuzzySystem, e: jax.Array, ec: jax.Array) -> jax.Array:
@@ -438,6 +452,58 @@ def _discrete_centroid(system: FuzzySystem, strengths: jax.Array) -> jax.Array:
     return _weighted_centroid(system, _aggregate(system, strengths, y), y)
 
 
+def _interval_knots(w_a, w_b, t_lo, t_hi):
+    """The five knots of mu = max(min(w_a, 1 - t), min(w_b, t)) on [t_lo, t_hi] (see
+    ``_triangular_area_moment``) and mu at each."""
+    # g_b - g_a rises from -W_i to W_{i+1}; it crosses zero on g_b's slope against g_a's
+    # plateau (t* = W_i), on g_a's slope against g_b's plateau (1 - W_{i+1}), or on both
+    # slopes (1/2).
+    crossing = jnp.where(w_a <= w_b, jnp.minimum(w_a, 0.5), 1.0 - jnp.minimum(w_b, 0.5))
+    knots = [
+        jnp.zeros_like(w_a),
+        jnp.minimum(1.0 - w_a, crossing),
+        crossing,
+        jnp.maximum(w_b, crossing),
+        jnp.ones_like(w_a),
+    ]
+    knots = [jnp.clip(k, t_lo, t_hi) for k in knots]  # still ascending
+    return knots, [jnp.maximum(jnp.minimum(w_a, 1.0 - k), jnp.minimum(w_b, k)) for k in knots]
+
+
+@jax.custom_jvp
+def _interval_integrals(w_a, w_b, t_lo, t_hi):
+    """∫ mu dt and ∫ t mu dt over [t_lo, t_hi] of mu = max(min(w_a, 1 - t), min(w_b, t)),
+    integrated exactly over its four linear pieces (elementwise; w <= 1)."""
+    knots, f = _interval_knots(w_a, w_b, t_lo, t_hi)
+    area = moment = 0.0
+    for a, b, fa, fb in zip(knots[:-1], knots[1:], f[:-1], f[1:], strict=True):
+        dt = b - a
+        area = area + 0.5 * dt * (fa + fb)  # ∫ f dt
+        moment = moment + dt / 6.0 * ((2 * a + b) * fa + (a + 2 * b) * fb)  # ∫ t f dt
+    return area, moment
+
+
+@_interval_integrals.defjvp
+def _interval_integrals_jvp(primals, tangents):
+    """mu depends on w_a only on g_a's plateau [k0, k1] (where mu = w_a), on w_b only on g_b's
+    plateau [k3, k4], and the limits move the integrals by mu there (Leibniz). Written as
+    products with the tangents, so the reverse pass is elementwise too (the autodiff of the
+    piecewise sum above, through every knot, compiles to a loop far slower than the forward)."""
+    knots, f = _interval_knots(*primals)
+    k0, k1, _, k3, k4 = knots
+    dw_a, dw_b, dt_lo, dt_hi = tangents
+    area = (
+        (k1 - k0) * dw_a + (k4 - k3) * dw_b + f[4] * dt_hi - f[0] * dt_lo
+    )
+    moment = (
+        0.5 * (k1 * k1 - k0 * k0) * dw_a
+        + 0.5 * (k4 * k4 - k3 * k3) * dw_b
+        + (k4 * f[4]) * dt_hi
+        - (k0 * f[0]) * dt_lo
+    )
+    return _interval_integrals(*primals), (area, moment)
+
+
 def _triangular_area_moment(
     centres: jax.Array, universe: jax.Array, strengths: jax.Array
 ) -> tuple[jax.Array, jax.Array]:
@@ -477,25 +543,7 @@ def _triangular_area_moment(
 
     # min(W, mu_j) = min(min(W, 1), mu_j) since grades are <= 1: the kink algebra needs W <= 1.
     strengths = jnp.minimum(strengths, 1.0)
-    w_a, w_b = strengths[:, :-1], strengths[:, 1:]  # (3, n-1, *query)
-    # g_b - g_a rises from -W_i to W_{i+1}; it crosses zero on g_b's slope against g_a's
-    # plateau (t* = W_i), on g_a's slope against g_b's plateau (1 - W_{i+1}), or on both
-    # slopes (1/2).
-    crossing = jnp.where(w_a <= w_b, jnp.minimum(w_a, 0.5), 1.0 - jnp.minimum(w_b, 0.5))
-    knots = [
-        jnp.zeros_like(w_a),
-        jnp.minimum(1.0 - w_a, crossing),
-        crossing,
-        jnp.maximum(w_b, crossing),
-        jnp.ones_like(w_a),
-    ]
-    knots = [jnp.clip(k, t_lo, t_hi) for k in knots]  # still ascending
-    f = [jnp.maximum(jnp.minimum(w_a, 1.0 - k), jnp.minimum(w_b, k)) for k in knots]
-    area_t = moment_t = 0.0
-    for a, b, fa, fb in zip(knots[:-1], knots[1:], f[:-1], f[1:], strict=True):
-        dt = b - a
-        area_t = area_t + 0.5 * dt * (fa + fb)  # ∫ f dt
-        moment_t = moment_t + dt / 6.0 * ((2 * a + b) * fa + (a + 2 * b) * fb)  # ∫ t f dt
+    area_t, moment_t = _interval_integrals(strengths[:, :-1], strengths[:, 1:], t_lo, t_hi)
     # y = c_i + h t, dy = h dt; summed over the intervals (axis 1).
     h, left = _lead(h, 2, q), _lead(left, 2, q)
     area = sum_leading(jnp.moveaxis(h * area_t, 1, 0))

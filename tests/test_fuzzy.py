@@ -240,11 +240,7 @@ def test_exact_gaussian_matches_fine_grid():
 
 def test_exact_handles_centres_inside_and_beyond_universe():
     """Shoulders inside the universe and sets that overhang it, against a fine grid."""
-    base = paper_system(defuzz="exact")
-    shifted = np.asarray(base.output_centres) * np.array([[0.8], [1.3], [0.9]]) + np.array(
-        [[0.3], [0.0], [0.2]]
-    )
-    system = replace(base, output_centres=jnp.asarray(shifted))
+    system = shifted_exact_system()
     e, ec = random_inputs(6, 50)
     out = np.asarray(jit_infer(system, e, ec))
     y = np.stack([np.linspace(lo, hi, 20_001) for lo, hi in OUT_UNIVERSES])
@@ -330,6 +326,79 @@ def test_exact_triangular_gradient_matches_finite_differences():
     tangent, fd = directional_check(system, e, ec, seed=11, eps=1e-7, rules_on_support=True)
     # Piecewise smooth; generic points sit away from the kinks, so FD is O(eps^2) accurate.
     np.testing.assert_allclose(tangent, fd, rtol=1e-5, atol=1e-8)
+
+
+def shifted_exact_system(n_sets=7):
+    """Output sets moved so that universe ends cut intervals and shoulders lie inside."""
+    base = paper_system(defuzz="exact", n_sets=n_sets)
+    shifted = np.asarray(base.output_centres) * np.array([[0.8], [1.3], [0.9]]) + np.array(
+        [[0.3], [0.0], [0.2]]
+    )
+    return replace(base, output_centres=jnp.asarray(shifted))
+
+
+def test_exact_gradient_with_universe_cuts_is_a_one_sided_derivative():
+    """The exact centroid's derivative through the universe limits (t_lo, t_hi inside an
+    interval), which the paper's own layout never exercises. Some of these points sit on a
+    kink (min/max ties), where one-sided differences disagree."""
+    system = shifted_exact_system()
+    e, ec = random_inputs(13, 32, spread=(0.3, 1.5))
+    eps = 1e-7
+    tangent, _ = directional_check(system, e, ec, seed=14, eps=eps, rules_on_support=True)
+    leaves, treedef = jax.tree_util.tree_flatten(system)
+    rng = np.random.default_rng(14)  # the direction directional_check drew
+    direction = [
+        rng.standard_normal(np.shape(x)) * np.sqrt(np.mean(np.square(x), axis=-1, keepdims=True))
+        for x in leaves
+    ]
+    direction = jax.tree_util.tree_unflatten(treedef, [jnp.asarray(d) for d in direction])
+    direction = replace(direction, rules=direction.rules * system.rules)
+    moved = jax.jit(
+        lambda k: infer(jax.tree_util.tree_map(lambda x, d: x + k * d, system, direction), e, ec)
+        * WEIGHTS
+    )
+    at = np.asarray(moved(0.0))
+    right = (np.asarray(moved(eps)) - at) / eps
+    left = (at - np.asarray(moved(-eps))) / eps
+    tol = 1e-5 * np.abs(tangent) + 1e-7
+    # Equal rule terms share a set's derivative alike (as jnp.max's derivative does), which at
+    # such a tie is the mean of the one-sided derivatives; other kinks take one side.
+    candidates = np.stack([right, left, 0.5 * (right + left)])
+    assert np.all(np.min(np.abs(tangent - candidates), axis=0) <= tol)
+    smooth = np.abs(right - left) <= tol
+    assert smooth.mean() > 0.5 and np.max(np.abs(tangent)) > 1e-3  # mostly smooth, not vacuous
+
+
+@pytest.mark.parametrize("defuzz", ["exact", "centroid", "centre_of_sets"])
+def test_reverse_mode_is_the_transpose_of_forward_mode(defuzz):
+    """<grad, d> = jvp(d) for every leaf at once: the hand-written derivatives (set strengths,
+    interval integrals, sums over rows) give the same map forwards and backwards."""
+    # Five sets (75 rule terms, not 147): the same code, compiled in half the time.
+    system = replace(shifted_exact_system(n_sets=5), defuzz=defuzz)
+    e, ec = (jnp.asarray(x) for x in random_inputs(15, 32, spread=(0.3, 1.5)))
+    rng = np.random.default_rng(16)
+    leaves, treedef = jax.tree_util.tree_flatten((system, e, ec))
+    direction = jax.tree_util.tree_unflatten(
+        treedef, [jnp.asarray(rng.standard_normal(np.shape(x))) for x in leaves]
+    )
+    cotangent = jnp.asarray(rng.standard_normal((32, 3)))
+
+    def both(args, d, c):
+        # One linearisation for both directions: the map has kinks (ties in min and max), and
+        # two separately compiled programs may round a tie differently and take other sides.
+        _, linear = jax.linearize(lambda a: infer(*a), args)
+        (pulled,) = jax.linear_transpose(linear, args)(c)
+        return linear(d), pulled
+
+    forward, backward = jax.jit(both)((system, e, ec), direction, cotangent)
+    lhs = float(jnp.sum(forward * cotangent))
+    rhs = sum(
+        float(jnp.sum(g * d))
+        for g, d in zip(jax.tree_util.tree_leaves(backward), jax.tree_util.tree_leaves(direction),
+                        strict=True)
+    )
+    assert abs(lhs) > 1e-3  # not vacuous
+    np.testing.assert_allclose(rhs, lhs, rtol=1e-10)
 
 
 def test_zero_membership_returns_midpoint_with_finite_gradient():
