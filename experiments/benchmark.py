@@ -264,17 +264,19 @@ def part_compile(horizons, batch) -> list[dict]:
 
 
 def _gain_loss(scenarios, checkpoint=False):
-    """MSE averaged over the batch as a function of the initial gains (kp0, ki0, kd0)."""
+    """MSE averaged over the batch as a function of the initial gains (kp0, ki0, kd0),
+    through the public ``summarize_batch``, as a user would write it: the traced gains run
+    batched, the leaves equal across the batch are kept once."""
     import jax
     import jax.numpy as jnp
 
-    from jaxauv.closed_loop import _summarize_batch
+    import jaxauv
 
     def loss(gains):
         c = scenarios.controller
         controller = dataclasses.replace(c, gains=dataclasses.replace(c.gains, **gains))
         s = dataclasses.replace(scenarios, controller=controller)
-        return jnp.mean(_summarize_batch(s, checkpoint=checkpoint).mse)
+        return jnp.mean(jaxauv.summarize_batch(s, checkpoint=checkpoint).mse)
 
     g = scenarios.controller.gains
     return jax.jit(loss), jax.jit(jax.value_and_grad(loss)), {"kp": g.kp, "ki": g.ki, "kd": g.kd}
