@@ -20,17 +20,18 @@ def rows(x: jax.Array) -> list[jax.Array]:
     return [r.reshape(r.shape[1:]) for r in jax.lax.split(x, [1] * x.shape[0], axis=0)]
 
 
-@jax.custom_jvp
-def sum_leading(x: jax.Array) -> jax.Array:
-    """Sum over axis 0 written as adds of its rows: an elementwise loop over the remaining
-    (lane) axes, which XLA's CPU backend vectorises, where its reduction kernels over a
-    leading axis are far slower. The tangent is a plain ``jnp.sum``, whose transpose (what
-    a gradient runs) is a broadcast."""
-    return functools.reduce(jnp.add, [x[i] for i in range(x.shape[0])])
+@functools.partial(jax.custom_jvp, nondiff_argnums=(1,))
+def sum_leading(x: jax.Array, axis: int = 0) -> jax.Array:
+    """Sum over one of x's own (leading, non-lane) axes written as adds of its slices: an
+    elementwise loop over the remaining axes, which XLA's CPU backend vectorises, where its
+    reduction kernels over a leading axis are far slower (and moving the axis to the front
+    first would copy x). The tangent is a plain ``jnp.sum``, whose transpose (what a
+    gradient runs) is a broadcast."""
+    index = (slice(None),) * axis
+    return functools.reduce(jnp.add, [x[(*index, i)] for i in range(x.shape[axis])])
 
 
 @sum_leading.defjvp
-def _sum_leading_jvp(primals, tangents):
+def _sum_leading_jvp(axis, primals, tangents):
     (x,), (dx,) = primals, tangents
-    return sum_leading(x), jnp.sum(dx, axis=0)
-
+    return sum_leading(x, axis), jnp.sum(dx, axis=axis)

@@ -546,8 +546,8 @@ def _triangular_area_moment(
     area_t, moment_t = _interval_integrals(strengths[:, :-1], strengths[:, 1:], t_lo, t_hi)
     # y = c_i + h t, dy = h dt; summed over the intervals (axis 1).
     h, left = _lead(h, 2, q), _lead(left, 2, q)
-    area = sum_leading(jnp.moveaxis(h * area_t, 1, 0))
-    moment = sum_leading(jnp.moveaxis(h * (left * area_t + h * moment_t), 1, 0))
+    area = sum_leading(h * area_t, axis=1)
+    moment = sum_leading(h * (left * area_t + h * moment_t), axis=1)
 
     # Flat shoulders below c_0 and above c_{n-1}, where those centres lie inside the universe.
     first, last = centres[:, 0], centres[:, -1]
