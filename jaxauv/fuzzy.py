@@ -615,7 +615,8 @@ def _centre_of_sets(system: FuzzySystem, activations: jax.Array) -> jax.Array:
         midpoint[:, None, None],
     )  # (3, n, n, *lanes): each rule's consequent as a number
     q = activations.ndim - 2
-    num = jnp.stack([_contract(rule_value[o], activations, 2) for o in range(3)])
+    weighted = _lead(rule_value, 3, q) * activations[None]  # (3, n, n, *query)
+    num = sum_leading(sum_leading(weighted, axis=1), axis=1)
     den = sum_leading(sum_leading(activations))[None]
     return _safe_ratio(num, den, _midpoint(system, q))
 
