@@ -3,8 +3,8 @@
 Both keep a gradient's reverse pass on XLA's CPU backend as elementwise as the forward one:
 the transposes of n slices ``x[i]`` pad each row back to x's full shape and add the n
 results, and the reductions over a leading axis that other transposes bring are slow there.
-In forward code slices fuse better than a split, so ``rows`` is for arrays a gradient
-transposes many times over (tangents, small shared parameters).
+In forward code slices fuse better than a split, so ``rows`` is for tangents that a
+gradient transposes many times over.
 """
 
 from __future__ import annotations

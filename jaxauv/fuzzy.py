@@ -492,9 +492,7 @@ def _interval_integrals_jvp(primals, tangents):
     knots, f = _interval_knots(*primals)
     k0, k1, _, k3, k4 = knots
     dw_a, dw_b, dt_lo, dt_hi = tangents
-    area = (
-        (k1 - k0) * dw_a + (k4 - k3) * dw_b + f[4] * dt_hi - f[0] * dt_lo
-    )
+    area = (k1 - k0) * dw_a + (k4 - k3) * dw_b + f[4] * dt_hi - f[0] * dt_lo
     moment = (
         0.5 * (k1 * k1 - k0 * k0) * dw_a
         + 0.5 * (k4 * k4 - k3 * k3) * dw_b
