@@ -340,14 +340,14 @@ def _supported_strengths_jvp(rule_support, primals, tangents):
     activations, rules = primals
     d_act, d_rules = (None if type(t) is SymbolicZero else t for t in tangents)
     table = np.asarray(rule_support)
-    act = activations  # primal rows by slicing, which fuses better than a split
+    # Primal rows by slicing, which fuses better than a split; the tangent's by a split.
     d_act = None if d_act is None else _rule_rows(d_act)
-    zero = jnp.zeros_like(act[0, 0] * rules[0, 0, 0, 0])
+    zero = jnp.zeros_like(activations[0, 0] * rules[0, 0, 0, 0])
     values, slopes = [], []
     for o in range(3):
         for j in range(table.shape[-1]):
             members = _rule_terms(table, o, j)
-            terms = [act[a, b] * rules[o, a, b, j] for a, b in members]
+            terms = [activations[a, b] * rules[o, a, b, j] for a, b in members]
             if not terms:
                 values.append(zero)
                 slopes.append(zero)
@@ -359,7 +359,7 @@ def _supported_strengths_jvp(rule_support, primals, tangents):
                 if d_act is not None:
                     parts.append(d_act[a, b] * rules[o, a, b, j])
                 if d_rules is not None:
-                    parts.append(act[a, b] * d_rules[o, a, b, j])
+                    parts.append(activations[a, b] * d_rules[o, a, b, j])
                 tie = term == best
                 count = count + tie
                 if parts:
@@ -470,17 +470,21 @@ def _interval_knots(w_a, w_b, t_lo, t_hi):
     return knots, [jnp.maximum(jnp.minimum(w_a, 1.0 - k), jnp.minimum(w_b, k)) for k in knots]
 
 
-@jax.custom_jvp
-def _interval_integrals(w_a, w_b, t_lo, t_hi):
-    """∫ mu dt and ∫ t mu dt over [t_lo, t_hi] of mu = max(min(w_a, 1 - t), min(w_b, t)),
-    integrated exactly over its four linear pieces (elementwise; w <= 1)."""
-    knots, f = _interval_knots(w_a, w_b, t_lo, t_hi)
+def _piecewise_integrals(knots, f):
+    """∫ f dt and ∫ t f dt of the piecewise-linear f with values ``f`` at ``knots``."""
     area = moment = 0.0
     for a, b, fa, fb in zip(knots[:-1], knots[1:], f[:-1], f[1:], strict=True):
         dt = b - a
         area = area + 0.5 * dt * (fa + fb)  # ∫ f dt
         moment = moment + dt / 6.0 * ((2 * a + b) * fa + (a + 2 * b) * fb)  # ∫ t f dt
     return area, moment
+
+
+@jax.custom_jvp
+def _interval_integrals(w_a, w_b, t_lo, t_hi):
+    """∫ mu dt and ∫ t mu dt over [t_lo, t_hi] of mu = max(min(w_a, 1 - t), min(w_b, t)),
+    integrated exactly over its four linear pieces (elementwise; w <= 1)."""
+    return _piecewise_integrals(*_interval_knots(w_a, w_b, t_lo, t_hi))
 
 
 @_interval_integrals.defjvp
@@ -499,7 +503,7 @@ def _interval_integrals_jvp(primals, tangents):
         + (k4 * f[4]) * dt_hi
         - (k0 * f[0]) * dt_lo
     )
-    return _interval_integrals(*primals), (area, moment)
+    return _piecewise_integrals(knots, f), (area, moment)
 
 
 def _triangular_area_moment(
