@@ -86,9 +86,13 @@ def ellipse_batch(defuzz: str, batch: int, steps: int, seed: int = 0):
         lambda x: jnp.broadcast_to(jnp.asarray(x), (batch, *jnp.shape(x))), base
     )
     rng = np.random.default_rng(seed)
-    # Small enough that the runs follow the path (larger offsets push this controller's
-    # first pitch transient, 1.39 rad unperturbed, past the 1.5 rad divergence limit).
-    spread = np.array([0.5, 0.5, 0.2, 0.0, 0.02, 0.05, 0.0, 0.0, 0.0, 0.0])
+    # Small enough that every run follows the path: this controller's first pitch transient,
+    # 1.39 rad unperturbed, passes the 1.5 rad divergence limit for starts about 0.5 m higher
+    # (less with x offsets towards the path), which the former spread (0.5, 0.5, 0.2, 0, 0.02,
+    # 0.05) reached in 3 % of the runs. With this one none of the benchmark's batches diverges
+    # (B ≤ 16384, 400 steps, each defuzzifier; B = 256 over 4000 steps); the throughput rows
+    # count the diverged runs and the gradient part refuses a non-finite loss.
+    spread = np.array([0.25, 0.25, 0.05, 0.0, 0.01, 0.05, 0.0, 0.0, 0.0, 0.0])
     x0 = np.asarray(base.initial_state) + rng.normal(size=(batch, 10)) * spread
     return dataclasses.replace(stacked, initial_state=jnp.asarray(x0, dtype=base.initial_state.dtype))
 
@@ -344,6 +348,20 @@ def _gain_loss(scenarios, checkpoint=False):
     return jax.jit(loss), jax.jit(jax.value_and_grad(loss)), {"kp": g.kp, "ki": g.ki, "kd": g.kd}
 
 
+def _require_finite(mode, batch, steps, loss, grad) -> None:
+    """A diverged run makes the batch MSE NaN (``summarize`` never averages one in), and the
+    gradient of a NaN loss is no gradient to time: refuse it."""
+    import jax
+    import numpy as np
+
+    values = [np.asarray(loss), *map(np.asarray, jax.tree_util.tree_leaves(grad))]
+    if not all(np.isfinite(v).all() for v in values):
+        raise RuntimeError(
+            f"gradient case {mode} B={batch} steps={steps}: loss {float(loss)} or its gradient "
+            "is not finite (a run of the batch diverged); narrow ellipse_batch's spread"
+        )
+
+
 def part_gradient(cases, passes) -> list[dict]:
     """``value_and_grad`` of the batch MSE over the gains against the forward loss, per
     (defuzzifier, batch, steps) case, the two timed in alternation (best of ``passes``)."""
@@ -354,12 +372,15 @@ def part_gradient(cases, passes) -> list[dict]:
     rows = []
     for mode, batch, steps in cases:
         forward, vag, gains = _gain_loss(ellipse_batch(mode, batch, steps))
-        jax.block_until_ready((forward(gains), vag(gains)))  # compiles
+        loss, grad = jax.block_until_ready(vag(gains))  # compiles
+        jax.block_until_ready(forward(gains))
+        _require_finite(mode, batch, steps, loss, grad)
         timed = best_times_interleaved(
             {"forward": (forward, (gains,)), "vag": (vag, (gains,))}, passes
         )
         (tf, lf), (tg, lg) = timed["forward"], timed["vag"]
-        rows.append({"defuzz": mode, "batch": batch, "steps": steps, "forward_seconds": tf,
+        rows.append({"defuzz": mode, "batch": batch, "steps": steps, "loss": float(loss),
+                     "forward_seconds": tf,
                      "value_and_grad_seconds": tg, "ratio": tg / tf, "passes": passes,
                      "load_forward": lf, "load_value_and_grad": lg})
         print(f"  value_and_grad/forward {mode:14s} B={batch:5d}: {tg / tf:.2f}", flush=True)
@@ -393,11 +414,13 @@ def part_memory(batch, steps, checkpoint: bool, mode: str) -> dict:
     temp = getattr(analysis, "temp_size_in_bytes", 0)
     # The machine is shared: run the gradient only where XLA's own estimate leaves room.
     execute = temp < MEMORY_EXECUTE_LIMIT
-    seconds = None
+    seconds = loss = None
     if execute:
         start = time.perf_counter()
-        jax.block_until_ready(compiled(gains))
+        loss, grad = jax.block_until_ready(compiled(gains))
         seconds = time.perf_counter() - start
+        _require_finite(mode, batch, steps, loss, grad)
+        loss = float(loss)
     return {
         "defuzz": mode, "batch": batch, "steps": steps, "checkpoint": checkpoint,
         "executed": execute,
@@ -405,7 +428,7 @@ def part_memory(batch, steps, checkpoint: bool, mode: str) -> dict:
         "rss_after_compile_mib": compiled_rss,
         "xla_temp_mib": getattr(analysis, "temp_size_in_bytes", 0) / 2**20,
         "xla_argument_mib": getattr(analysis, "argument_size_in_bytes", 0) / 2**20,
-        "seconds": seconds, "load": os.getloadavg(),
+        "loss": loss, "seconds": seconds, "load": os.getloadavg(),
     }
 
 
