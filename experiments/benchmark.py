@@ -459,11 +459,9 @@ def _sizes(quick: bool) -> dict:
     return {"batches": [1, 64, 1024, 4096, 16384], "steps": 200, "numpy_steps": 20,
             "repeats": 2, "passes": 5, "fuzzy_points": 65536, "skfuzzy_points": 100,
             "horizons": [1000, 10000], "sharded_batches": [4096, 16384],
-            # The targets' batch (4096) too, at a horizon whose residuals fit in memory; the
-            # 101-point centroid's would not (XLA asks for 61 GB: a (3, 101) grid per lane
-            # and step).
+            # The targets' batch (4096) too, at a horizon whose residuals fit in memory.
             "grad_cases": [(m, 64, 400) for m in GRADIENT_MODES]
-            + [("exact", 4096, 100), ("centre_of_sets", 4096, 100)],
+            + [(m, 4096, 100) for m in GRADIENT_MODES],
             "mem_batch": 256, "mem_steps": 4000, "mc_n": 4096}
 
 

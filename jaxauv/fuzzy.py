@@ -381,26 +381,36 @@ def _supported_strengths_jvp(rule_support, tnorm, primals, tangents):
     zero = jnp.zeros_like(_tnorm(tnorm, mu_e[0], mu_ec[0]) * rules[0, 0, 0, 0])
     values, slopes = [], []
     for o, j, members, activations, terms in _set_terms(table, tnorm, mu_e, mu_ec, rules):
-        if not members:
-            values.append(zero)
-            slopes.append(zero)
-            continue
-        best = functools.reduce(jnp.maximum, terms)
-        slope = count = zero
-        for act, term, (a, b) in zip(activations, terms, members, strict=True):
+        term_slopes = []
+        for act, (a, b) in zip(activations, members, strict=True):
             parts = []
             if d_act is not None:
                 parts.append(d_act[a, b] * rules[o, a, b, j])
             if d_rules is not None:
                 parts.append(act * d_rules[o, a, b, j])
-            tie = term == best
-            count = count + tie
-            if parts:
-                slope = slope + jnp.where(tie, functools.reduce(jnp.add, parts), 0.0)
+            term_slopes.append(functools.reduce(jnp.add, parts) if parts else zero)
+        best, (slope,) = _max_sharing_ties(terms, [term_slopes], zero)
         values.append(best)
-        slopes.append(slope / count)
+        slopes.append(slope)
     shape = (3, table.shape[-1]) + zero.shape
     return jnp.stack(values).reshape(shape), jnp.stack(slopes).reshape(shape)
+
+
+def _max_sharing_ties(terms: list, slopes: list[list], zero: jax.Array):
+    """The max of ``terms`` and, for each list of per-term ``slopes``, the mean of the slopes of
+    the terms equal to it (the derivative ``jnp.max`` gives: equal largest terms share alike).
+    ``zero`` (no terms: an output set no rule names) for both."""
+    if not terms:
+        return zero, [zero for _ in slopes]
+    best = functools.reduce(jnp.maximum, terms)
+    ties = [term == best for term in terms]
+    count = functools.reduce(jnp.add, [zero + tie for tie in ties])
+    means = [
+        functools.reduce(jnp.add, [jnp.where(t, s, 0.0) for t, s in zip(ties, row, strict=True)])
+        / count
+        for row in slopes
+    ]
+    return best, means
 
 
 def output_set_strengths(system: FuzzySystem, e: jax.Array, ec: jax.Array) -> jax.Array:
@@ -530,17 +540,21 @@ def _interval_integrals_jvp(primals, tangents):
     piecewise sum above, through every knot, compiles to a loop far slower than the forward)."""
     w_a, w_b, t_lo, t_hi = primals
     knots = _interval_knots(*primals)
-    k0, k1, _, k3, k4 = knots
+    k0, _, _, _, k4 = knots
     f_lo, f_hi = _mu(w_a, w_b, t_lo), _mu(w_a, w_b, t_hi)
     dw_a, dw_b, dt_lo, dt_hi = tangents
-    area = (k1 - k0) * dw_a + (k4 - k3) * dw_b + f_hi * dt_hi - f_lo * dt_lo
-    moment = (
-        0.5 * (k1 * k1 - k0 * k0) * dw_a
-        + 0.5 * (k4 * k4 - k3 * k3) * dw_b
-        + (k4 * f_hi) * dt_hi
-        - (k0 * f_lo) * dt_lo
-    )
+    area, moment = _plateau_tangents(knots, dw_a, dw_b)
+    area = area + f_hi * dt_hi - f_lo * dt_lo
+    moment = moment + (k4 * f_hi) * dt_hi - (k0 * f_lo) * dt_lo
     return _piecewise_integrals(w_a, w_b, knots), (area, moment)
+
+
+def _plateau_tangents(knots, dw_a, dw_b):
+    """The interval integrals' tangents for fixed limits: mu = w_a on [k0, k1], w_b on [k3, k4]."""
+    k0, k1, _, k3, k4 = knots
+    area = (k1 - k0) * dw_a + (k4 - k3) * dw_b
+    moment = 0.5 * (k1 * k1 - k0 * k0) * dw_a + 0.5 * (k4 * k4 - k3 * k3) * dw_b
+    return area, moment
 
 
 def _triangular_area_moment(
@@ -566,7 +580,18 @@ def _triangular_area_moment(
     knot the wrong candidate's derivative. Outside [c_0, c_{n-1}] the shoulders are flat at
     W_0 and W_{n-1}.
     """
-    q = strengths.ndim - 2
+    layout = _triangle_layout(centres, universe, strengths.ndim - 2)
+    # min(W, mu_j) = min(min(W, 1), mu_j) since grades are <= 1: the kink algebra needs W <= 1.
+    strengths = jnp.minimum(strengths, 1.0)
+    t_lo, t_hi = layout[:2]
+    area_t, moment_t = _interval_integrals(strengths[:, :-1], strengths[:, 1:], t_lo, t_hi)
+    return _assemble(layout, area_t, moment_t, strengths[:, 0], strengths[:, -1])
+
+
+def _triangle_layout(centres: jax.Array, universe: jax.Array, q: int):
+    """What the exact integrals of the triangular family take from the sets alone: each
+    interval's limits (t_lo, t_hi) in its local coordinate, width h and left end (3, n-1, *q),
+    and the flat shoulders' lengths and first moments below c_0 and above c_{n-1} (3, *q)."""
     lo, hi = universe[:, 0], universe[:, 1]  # (3, *lanes)
     left, right = centres[:, :-1], centres[:, 1:]  # (3, n-1, *lanes)
     h = right - left
@@ -579,29 +604,29 @@ def _triangular_area_moment(
     raw_hi = (hi[:, None] - left) / h
     t_lo = _lead(jnp.where(raw_lo <= 0.0, 0.0, jnp.where(raw_lo <= 1.0, raw_lo, 1.0)), 2, q)
     t_hi = _lead(jnp.where(raw_hi >= 1.0, 1.0, jnp.where(raw_hi >= 0.0, raw_hi, 0.0)), 2, q)
-
-    # min(W, mu_j) = min(min(W, 1), mu_j) since grades are <= 1: the kink algebra needs W <= 1.
-    strengths = jnp.minimum(strengths, 1.0)
-    area_t, moment_t = _interval_integrals(strengths[:, :-1], strengths[:, 1:], t_lo, t_hi)
-    # y = c_i + h t, dy = h dt; summed over the intervals (axis 1).
-    h, left = _lead(h, 2, q), _lead(left, 2, q)
-    area = sum_leading(h * area_t, axis=1)
-    moment = sum_leading(h * (left * area_t + h * moment_t), axis=1)
-
     # Flat shoulders below c_0 and above c_{n-1}, where those centres lie inside the universe.
     first, last = centres[:, 0], centres[:, -1]
     left_end = jnp.where(first <= hi, first, hi)
     left_len = jnp.where(left_end >= lo, left_end - lo, 0.0)
     right_start = jnp.where(last >= lo, last, lo)
     right_len = jnp.where(right_start <= hi, hi - right_start, 0.0)
-    w_first, w_last = strengths[:, 0], strengths[:, -1]
     lead = lambda x: _lead(x, 1, q)  # noqa: E731
-    area = area + w_first * lead(left_len) + w_last * lead(right_len)
-    moment = (
-        moment
-        + w_first * lead(left_len * 0.5 * (lo + left_end))
-        + w_last * lead(right_len * 0.5 * (right_start + hi))
+    shoulders = (
+        lead(left_len), lead(right_len),
+        lead(left_len * 0.5 * (lo + left_end)), lead(right_len * 0.5 * (right_start + hi)),
     )
+    return t_lo, t_hi, _lead(h, 2, q), _lead(left, 2, q), shoulders
+
+
+def _assemble(layout, area_t, moment_t, w_first, w_last):
+    """∫mu dy and ∫y mu dy from the intervals' local integrals (y = c_i + h t, dy = h dt,
+    summed over the intervals, axis 1) and the end sets' strengths on the shoulders. Linear in
+    (area_t, moment_t, w_first, w_last), so it assembles their tangents alike."""
+    _, _, h, left, (left_len, right_len, left_moment, right_moment) = layout
+    area = sum_leading(h * area_t, axis=1)
+    moment = sum_leading(h * (left * area_t + h * moment_t), axis=1)
+    area = area + w_first * left_len + w_last * right_len
+    moment = moment + w_first * left_moment + w_last * right_moment
     return area, moment
 
 
@@ -662,12 +687,120 @@ def _centre_of_sets(system: FuzzySystem, activations: jax.Array) -> jax.Array:
 
 def increments(system: FuzzySystem, e: jax.Array, ec: jax.Array) -> jax.Array:
     """:func:`infer` with the output axis first: (3, ...) for inputs of shape (...)."""
+    e, ec = jnp.broadcast_arrays(jnp.asarray(e, dtype=float), jnp.asarray(ec, dtype=float))
+    return _scheduled(system, e, ec)
+
+
+def _increments(system: FuzzySystem, e: jax.Array, ec: jax.Array) -> jax.Array:
     if system.defuzz == "centre_of_sets":
         return _centre_of_sets(system, _activations(system, e, ec))
     strengths = _set_strengths(system, e, ec)
     if system.defuzz == "exact":
         return _exact_centroid(system, strengths)
     return _discrete_centroid(system, strengths)
+
+
+@jax.custom_jvp
+def _scheduled(system: FuzzySystem, e: jax.Array, ec: jax.Array) -> jax.Array:
+    """``_increments`` of inputs e, ec of one shape, differentiated by ``_scheduled_jvp``."""
+    return _increments(system, e, ec)
+
+
+@functools.partial(_scheduled.defjvp, symbolic_zeros=True)
+def _scheduled_jvp(primals, tangents):
+    """Where the fuzzy system is a constant (tuning gains, a Monte Carlo gradient), each
+    increment depends on its own element's e and ec only, so its tangent is
+    (∂/∂e) de + (∂/∂ec) dec with both partials elementwise arrays computed in the forward
+    pass: a gradient then keeps those 2 x 3 values per element instead of the scheduler's
+    intermediates (over 2,000 per lane and sample in the closed loop), and its backward step
+    is six products. For the exact centroid of triangular sets with a rule table the
+    partials are written out (``_exact_slopes``); otherwise they are forward-mode tangents.
+    Where the system's leaves move too, the rules below differentiate everything."""
+    system, e, ec = primals
+    _, d_e, d_ec = tangents
+    is_zero = lambda t: type(t) is SymbolicZero  # noqa: E731
+    leaves, tree = jax.tree_util.tree_flatten(primals)
+    d_leaves = jax.tree_util.tree_leaves(tangents, is_leaf=is_zero)
+    moving = [i for i, t in enumerate(d_leaves) if not is_zero(t)]
+    if any(i < len(leaves) - 2 for i in moving):  # a leaf of the system moves
+        def of_moving(*values):  # the still leaves stay constants: their tangents no work
+            full = list(leaves)
+            for i, v in zip(moving, values, strict=True):
+                full[i] = v
+            return _increments(*jax.tree_util.tree_unflatten(tree, full))
+
+        return jax.jvp(of_moving, [leaves[i] for i in moving], [d_leaves[i] for i in moving])
+    if system.defuzz == "exact" and system.family == "triangular" and system.rule_support:
+        out, slopes = _exact_slopes(system, e, ec)
+    else:
+        of_inputs = lambda a, b: _increments(system, a, b)  # noqa: E731
+        one, zero = jnp.ones_like(e), jnp.zeros_like(e)
+        out, slope_e = jax.jvp(of_inputs, (e, ec), (one, zero))
+        slopes = (slope_e, jax.jvp(of_inputs, (e, ec), (zero, one))[1])
+    moved = [(slope, d) for slope, d in zip(slopes, (d_e, d_ec), strict=True) if not is_zero(d)]
+    if not moved:
+        return out, jnp.zeros_like(out)
+    # Output by output, so that the transpose is elementwise too (no sum over a leading axis).
+    return out, jnp.stack(
+        [functools.reduce(jnp.add, [slope[o] * d for slope, d in moved]) for o in range(len(out))]
+    )
+
+
+def _tnorm_partials(tnorm: str, a: jax.Array, b: jax.Array):
+    """∂/∂a and ∂/∂b of the t-norm, as ``jax.jvp`` gives them (min: ties share alike)."""
+    if tnorm == "min":
+        on_a = jnp.where(a < b, 1.0, jnp.where(a == b, 0.5, 0.0))
+        return on_a, 1.0 - on_a
+    return b, a
+
+
+def _exact_slopes(system: FuzzySystem, e: jax.Array, ec: jax.Array):
+    """The exact triangular centroid (3, *query) of a rule-table system and its partials with
+    respect to e and to ec, written out: the derivatives ``jax.jvp`` gives (the strengths'
+    and the intervals' JVP rules), at a few times the primal's cost, where forward mode
+    through those rules runs tens of times slower here."""
+    table = np.asarray(system.rule_support)
+    one = jnp.ones_like(e)
+    (mu_e, mu_ec), (s_e, s_ec) = jax.jvp(
+        lambda a, b: _input_grades(system, a, b), (e, ec), (one, one)
+    )
+    # Kept in memory: each output set's fused kernel would otherwise recompute every input
+    # grade it reads.
+    mu_e, mu_ec, s_e, s_ec = jax.lax.optimization_barrier((mu_e, mu_ec, s_e, s_ec))
+    rules = system.rules
+    zero = jnp.zeros_like(mu_e[0])
+    strengths, on_e, on_ec = [], [], []
+    for o, j, members, _, terms in _set_terms(table, system.tnorm, mu_e, mu_ec, rules):
+        slopes_e, slopes_ec = [], []
+        for a, b in members:
+            da, db = _tnorm_partials(system.tnorm, mu_e[a], mu_ec[b])
+            slopes_e.append(da * s_e[a] * rules[o, a, b, j])
+            slopes_ec.append(db * s_ec[b] * rules[o, a, b, j])
+        best, (d_e, d_ec) = _max_sharing_ties(terms, [slopes_e, slopes_ec], zero)
+        strengths.append(best)
+        on_e.append(d_e)
+        on_ec.append(d_ec)
+    shape = (3, table.shape[-1]) + zero.shape
+    W = jnp.stack(strengths).reshape(shape)
+    dWs = [jnp.stack(d).reshape(shape) for d in (on_e, on_ec)]
+
+    layout = _triangle_layout(system.output_centres, system.output_universe, W.ndim - 2)
+    # min(W, 1) as in _triangular_area_moment, with jnp.minimum's derivative.
+    dWs = [d * _tnorm_partials("min", W, 1.0)[0] for d in dWs]
+    W = jnp.minimum(W, 1.0)
+    knots = _interval_knots(W[:, :-1], W[:, 1:], *layout[:2])
+    area, moment = _assemble(layout, *_piecewise_integrals(W[:, :-1], W[:, 1:], knots),
+                             W[:, 0], W[:, -1])
+    ok = area > 0
+    den = jnp.where(ok, area, 1.0)
+    centroid = jnp.where(ok, moment / den, _midpoint(system, W.ndim - 2))
+    slopes = []
+    for d in dWs:
+        d_area, d_moment = _assemble(layout, *_plateau_tangents(knots, d[:, :-1], d[:, 1:]),
+                                     d[:, 0], d[:, -1])
+        # _safe_ratio's derivative, as jax.jvp of num / den gives it.
+        slopes.append(jnp.where(ok, d_moment / den - d_area * moment / (den * den), 0.0))
+    return centroid, tuple(slopes)
 
 
 def infer(system: FuzzySystem, e: jax.Array, ec: jax.Array) -> jax.Array:

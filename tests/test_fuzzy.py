@@ -435,6 +435,68 @@ def test_reverse_mode_is_the_transpose_of_forward_mode(defuzz):
     np.testing.assert_allclose(rhs, lhs, rtol=1e-10)
 
 
+FIXED_SYSTEM_CASES = [
+    # The written-out partials (exact centroid, triangles, rule table), both t-norms, and the
+    # universe cutting intervals; forward-mode partials for the other defuzzifiers and families.
+    ("triangular", "min", "exact", False),
+    ("triangular", "product", "exact", False),
+    ("triangular", "min", "exact", True),
+    ("triangular", "min", "centroid", False),
+    ("triangular", "min", "centre_of_sets", False),
+    ("gaussian", "product", "exact", False),
+]
+
+
+def kinked_inputs(system, seed, n):
+    """Random e, ec with a third of them on kinks: beyond the universes (clipped), exactly on
+    input centres (the grades' corners) and on the universe ends."""
+    e, ec = random_inputs(seed, n)
+    rng = np.random.default_rng(seed + 1)
+    centres = np.asarray(system.input_centres)
+    universe = np.asarray(system.input_universe)
+    for x, row in ((e, 0), (ec, 1)):
+        spots = np.concatenate([centres[row], universe[row]])
+        pick = rng.random(n) < 0.35
+        x[pick] = rng.choice(spots, pick.sum())
+    return jnp.asarray(e), jnp.asarray(ec)
+
+
+@pytest.mark.parametrize(("family", "tnorm", "defuzz", "shifted"), FIXED_SYSTEM_CASES)
+def test_fixed_system_input_derivatives_equal_the_general_rules(family, tnorm, defuzz, shifted):
+    """With the fuzzy system a constant, the increments' derivatives with respect to e and ec
+    come from partials computed in the forward pass (``_scheduled_jvp``); where the system is
+    differentiated too, from the set strengths' and intervals' JVP rules. Both must give the
+    same input gradients, kinks and ties included."""
+    system = shifted_exact_system() if shifted else paper_system(family, tnorm=tnorm)
+    system = replace(system, defuzz=defuzz)
+    e, ec = kinked_inputs(system, 21, 256)
+    cotangent = jnp.asarray(np.random.default_rng(22).standard_normal((256, 3)))
+
+    def loss(s, e, ec):
+        return jnp.sum(infer(s, e, ec) * WEIGHTS * cotangent)
+
+    fixed = jax.jit(jax.grad(lambda e, ec: loss(system, e, ec), argnums=(0, 1)))(e, ec)
+    general = jax.jit(jax.grad(loss, argnums=(0, 1, 2)))(system, e, ec)[1:]
+    for a, b, name in zip(fixed, general, ("e", "ec"), strict=True):
+        assert np.any(np.asarray(b) != 0), name  # not vacuous
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=1e-12,
+                                   err_msg=name)
+
+
+def test_fixed_system_input_derivatives_match_finite_differences():
+    """The written-out partials against central differences in e and ec, at generic points."""
+    system = paper_system(defuzz="exact")
+    e, ec = (jnp.asarray(x) for x in random_inputs(23, 64, spread=(0.3, 1.5)))
+    f = jax.jit(lambda e, ec: infer(system, e, ec) * WEIGHTS)
+    eps = 1e-7
+    slopes = jax.jit(lambda e, ec, de, dec: jax.jvp(f, (e, ec), (de, dec))[1])
+    for de, dec in ((1.0, 0.0), (0.0, 1.0)):
+        tangent = slopes(e, ec, de * jnp.ones_like(e), dec * jnp.ones_like(ec))
+        fd = (f(e + eps * de, ec + eps * dec) - f(e - eps * de, ec - eps * dec)) / (2 * eps)
+        assert np.max(np.abs(np.asarray(tangent))) > 1e-2  # not vacuous
+        np.testing.assert_allclose(np.asarray(tangent), np.asarray(fd), rtol=1e-5, atol=1e-7)
+
+
 def test_zero_membership_returns_midpoint_with_finite_gradient():
     base = paper_system(family="gaussian", tnorm="product", defuzz="centroid")
     # Sigmas so narrow that a point between centres has exp(-huge) = 0 in every set.
