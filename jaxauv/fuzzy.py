@@ -715,7 +715,8 @@ def _scheduled_jvp(primals, tangents):
     intermediates (over 2,000 per lane and sample in the closed loop), and its backward step
     is six products. For the exact centroid of triangular sets with a rule table the
     partials are written out (``_exact_slopes``); otherwise they are forward-mode tangents.
-    Where the system's leaves move too, the rules below differentiate everything."""
+    Where a leaf of the system moves too, the general rules (the set strengths' and the
+    intervals' JVPs) differentiate everything, as before this rule existed."""
     system, e, ec = primals
     _, d_e, d_ec = tangents
     is_zero = lambda t: type(t) is SymbolicZero  # noqa: E731
@@ -756,9 +757,9 @@ def _tnorm_partials(tnorm: str, a: jax.Array, b: jax.Array):
 
 def _exact_slopes(system: FuzzySystem, e: jax.Array, ec: jax.Array):
     """The exact triangular centroid (3, *query) of a rule-table system and its partials with
-    respect to e and to ec, written out: the derivatives ``jax.jvp`` gives (the strengths'
-    and the intervals' JVP rules), at a few times the primal's cost, where forward mode
-    through those rules runs tens of times slower here."""
+    respect to e and to ec, written out: the derivatives ``jax.jvp`` gives through the
+    strengths' and the intervals' JVP rules, at about 11 times the scheduler's primal cost
+    on this CPU backend, where forward mode through those rules runs at 20 to 35 times."""
     table = np.asarray(system.rule_support)
     one = jnp.ones_like(e)
     (mu_e, mu_ec), (s_e, s_ec) = jax.jvp(
