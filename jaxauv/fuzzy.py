@@ -792,9 +792,9 @@ def _exact_slopes(system: FuzzySystem, e: jax.Array, ec: jax.Array):
     knots = _interval_knots(W[:, :-1], W[:, 1:], *layout[:2])
     area, moment = _assemble(layout, *_piecewise_integrals(W[:, :-1], W[:, 1:], knots),
                              W[:, 0], W[:, -1])
+    centroid = _safe_ratio(moment, area, _midpoint(system, W.ndim - 2))
     ok = area > 0
     den = jnp.where(ok, area, 1.0)
-    centroid = jnp.where(ok, moment / den, _midpoint(system, W.ndim - 2))
     slopes = []
     for d in dWs:
         d_area, d_moment = _assemble(layout, *_plateau_tangents(knots, d[:, :-1], d[:, 1:]),
