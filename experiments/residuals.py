@@ -29,12 +29,8 @@ HERE = Path(__file__).resolve().parent
 sys.path[:0] = [str(HERE.parent), str(HERE)]
 
 
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--defuzz", default="exact", choices=["exact", "centroid", "centre_of_sets"])
-    p.add_argument("--top", type=int, default=15, help="source lines to list")
-    args = p.parse_args(argv)
-
+def saved_residuals(defuzz: str) -> collections.Counter:
+    """Residual values per realisation and sample, by the source line that makes them."""
     import jax
     import jax.numpy as jnp
 
@@ -45,7 +41,7 @@ def main(argv=None) -> int:
     from jaxauv import closed_loop as cl
 
     lanes = 8
-    scenarios = benchmark.ellipse_batch(args.defuzz, lanes, 5)
+    scenarios = benchmark.ellipse_batch(defuzz, lanes, 5)
     shared = cl.shared_leaves(scenarios)
     paths = jax.tree_util.tree_leaves_with_path(scenarios)
     traced = {i for i, (path, _) in enumerate(paths) if ".gains." in jax.tree_util.keystr(path)}
@@ -69,7 +65,7 @@ def main(argv=None) -> int:
     with contextlib.redirect_stdout(text):
         print_saved_residuals(one_step, {"kp": g.kp, "ki": g.ki, "kd": g.kd}, X)
 
-    by_line, total = collections.Counter(), 0.0
+    by_line = collections.Counter()
     for line in text.getvalue().splitlines():
         m = re.match(r"\s*\w+\[([\d,\s]*)\]\s+(.*)", line)
         if not m:
@@ -77,16 +73,30 @@ def main(argv=None) -> int:
         shape = [int(x) for x in m.group(1).split(",") if x.strip()]
         if not shape or shape[-1] != lanes:  # per-lane values only (not the shared leaves)
             continue
-        count = math.prod(shape) / lanes
         source = re.sub(r"\s+", " ", m.group(2)).replace(str(HERE.parent) + "/", "")
-        by_line[source] += count
-        total += count
-    by_file = collections.Counter()
+        by_line[source] += math.prod(shape) / lanes
+    return by_line
+
+
+def by_file(by_line: collections.Counter) -> collections.Counter:
+    """``saved_residuals``' counts summed by source file."""
+    files = collections.Counter()
     for source, count in by_line.items():
         found = re.search(r"from (\S+\.py)", source)
-        by_file[found.group(1) if found else "?"] += count
+        files[found.group(1) if found else "?"] += count
+    return files
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--defuzz", default="exact", choices=["exact", "centroid", "centre_of_sets"])
+    p.add_argument("--top", type=int, default=15, help="source lines to list")
+    args = p.parse_args(argv)
+
+    by_line = saved_residuals(args.defuzz)
+    total = sum(by_line.values())
     print(f"{args.defuzz}: {total:,.0f} residual values per realisation and sample; by file: "
-          + ", ".join(f"{name} {count:,.0f}" for name, count in by_file.most_common()))
+          + ", ".join(f"{name} {count:,.0f}" for name, count in by_file(by_line).most_common()))
     for source, count in by_line.most_common(args.top):
         print(f"{count:8.0f}  {source}")
     return 0

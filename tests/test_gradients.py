@@ -2,6 +2,8 @@
 central finite differences, float64, over a 60 s run (diffrax ``test_adjoint.py`` style)."""
 
 import dataclasses
+import sys
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -102,3 +104,16 @@ def test_grad_through_exact_mamdani_is_finite_and_nonzero(defuzz):
         g = np.asarray(g)
         assert np.all(np.isfinite(g)), name
         assert np.abs(g).max() > 0, name
+
+
+@pytest.mark.parametrize("defuzz", ["exact", "centroid", "centre_of_sets"])
+def test_gain_gradient_keeps_only_the_schedulers_partials(defuzz):
+    """With the fuzzy system a constant, reverse mode through a sample step keeps the
+    scheduler's six partials (∂/∂e, ∂/∂ec of three increments) per channel and lane, 18 values,
+    not its intermediates (2,223 for the exact centroid through the general rules): a gradient
+    that fell back to those would still be right, and this is what would notice."""
+    sys.path.insert(0, str(Path(__file__).parents[1] / "experiments"))
+    import residuals
+
+    files = residuals.by_file(residuals.saved_residuals(defuzz))
+    assert files["jaxauv/fuzzy.py"] == 18, files
