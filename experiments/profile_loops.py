@@ -11,8 +11,11 @@ kernel's instructions come from (XLA's stack-frame metadata)::
     python experiments/profile_loops.py --what forward --top 10
     python experiments/profile_loops.py --defuzz centroid --batch 64 --steps 400
 
-Kernel times add up both cores' work where XLA splits a kernel across them, so a loop's sum
-can exceed the call's wall time. Tracing slows the call a little; compare sums from one run.
+Kernel times are thread time: XLA:CPU splits large kernels over both cores and runs a step's
+independent kernels concurrently, so a loop's sum is not its wall time (a change that shrinks
+the sum can leave the wall time as it was). Compare sums within one run, and for what a
+gradient costs read the first line, the wall time of the forward pass and of reverse mode's
+two parts (``jax.vjp``'s primal-and-residuals pass and the pullback), interleaved.
 The fuzzy scheduler's kernels are attributed to ``fuzzy.py`` as a whole (its JVP rule's
 frames end at the ``custom_jvp`` call).
 """
@@ -97,6 +100,26 @@ def _kernel_owners(hlo: str):
     return owners
 
 
+def _print_wall_split(benchmark, forward, gains, passes: int = 3) -> None:
+    """Wall time of the forward pass, of reverse mode's forward part (the primal and its
+    residuals, ``jax.vjp``) and of its backward part (the pullback), best of ``passes``
+    interleaved."""
+    import jax
+    import jax.numpy as jnp
+
+    loss = forward.__wrapped__  # as value_and_grad differentiates it: not through a jit
+    primal_and_residuals = jax.jit(lambda x: jax.vjp(loss, x))
+    _, pullback = primal_and_residuals(gains)
+    backward = jax.jit(lambda f: f(jnp.ones(())))
+    times = benchmark.best_times_interleaved(
+        {"forward": (forward, (gains,)), "vjp forward": (primal_and_residuals, (gains,)),
+         "vjp backward": (backward, (pullback,))},
+        passes,
+    )
+    base = times["forward"][0]
+    print("wall: " + ", ".join(f"{k} {t:.3f} s ({t / base:.1f}x)" for k, (t, _) in times.items()))
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--what", default="vag", choices=["vag", "forward"])
@@ -114,6 +137,8 @@ def main(argv=None) -> int:
     forward, vag, gains = benchmark._gain_loss(
         benchmark.ellipse_batch(args.defuzz, args.batch, args.steps)
     )
+    if args.what == "vag":
+        _print_wall_split(benchmark, forward, gains)
     compiled = (vag if args.what == "vag" else forward).lower(gains).compile()
     owners = _kernel_owners(compiled.as_text())
     jax.block_until_ready(compiled(gains))  # warm-up, untraced
