@@ -765,9 +765,6 @@ def _exact_slopes(system: FuzzySystem, e: jax.Array, ec: jax.Array):
     (mu_e, mu_ec), (s_e, s_ec) = jax.jvp(
         lambda a, b: _input_grades(system, a, b), (e, ec), (one, one)
     )
-    # Kept in memory: each output set's fused kernel would otherwise recompute every input
-    # grade it reads.
-    mu_e, mu_ec, s_e, s_ec = jax.lax.optimization_barrier((mu_e, mu_ec, s_e, s_ec))
     rules = system.rules
     zero = jnp.zeros_like(mu_e[0])
     strengths, on_e, on_ec = [], [], []
