@@ -14,6 +14,9 @@ import jaxauv
 from jaxauv import fuzzy
 from jaxauv.scenario import paper_scenario
 
+sys.path.insert(0, str(Path(__file__).parents[1] / "experiments"))
+import residuals  # noqa: E402
+
 DURATION = 60.0
 
 
@@ -109,11 +112,8 @@ def test_grad_through_exact_mamdani_is_finite_and_nonzero(defuzz):
 @pytest.mark.parametrize("defuzz", ["exact", "centroid", "centre_of_sets"])
 def test_gain_gradient_keeps_only_the_schedulers_partials(defuzz):
     """With the fuzzy system a constant, reverse mode through a sample step keeps the
-    scheduler's six partials (∂/∂e, ∂/∂ec of three increments) per channel and lane, 18 values,
-    not its intermediates (2,223 for the exact centroid through the general rules): a gradient
-    that fell back to those would still be right, and this is what would notice."""
-    sys.path.insert(0, str(Path(__file__).parents[1] / "experiments"))
-    import residuals
-
+    scheduler's six partials (∂/∂e and ∂/∂ec of three increments) for each of three channels,
+    18 values per lane, not its intermediates (2,220 for the exact centroid through the general
+    rules): a gradient that fell back to those would still be right, and this would notice."""
     files = residuals.by_file(residuals.saved_residuals(defuzz))
     assert files["jaxauv/fuzzy.py"] == 18, files
