@@ -2,7 +2,7 @@
 ``experiments/results/benchmark.json``.
 
     python experiments/benchmark.py            # the full run (about 10 minutes on 2 cores)
-    python experiments/benchmark.py --quick    # a smoke run with tiny sizes
+    python experiments/benchmark.py --quick    # a smoke run with tiny sizes (benchmark-quick.json)
 
 Measured on this machine, with compile time excluded (a warm-up call first; each timed call
 ended by ``block_until_ready``). The throughput and gradient timings are the best of 5 passes
@@ -38,6 +38,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results" / "benchmark.json"
+QUICK_RESULTS = HERE / "results" / "benchmark-quick.json"  # untracked: a smoke run's output
 MODES = ("exact", "centroid")
 # The gradient is also timed through the smooth centre-of-sets scheduler, the one meant for it.
 GRADIENT_MODES = (*MODES, "centre_of_sets")
@@ -503,7 +504,8 @@ def table(results: dict) -> str:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="tiny sizes: a smoke run")
-    p.add_argument("--out", type=Path, default=RESULTS)
+    p.add_argument("--out", type=Path, default=None,
+                   help=f"default {RESULTS.name}, or {QUICK_RESULTS.name} with --quick")
     p.add_argument("--part", help=argparse.SUPPRESS)  # internal: run one part in this process
     p.add_argument("--x64", type=int, default=1, help=argparse.SUPPRESS)
     p.add_argument("--checkpoint", type=int, default=0, help=argparse.SUPPRESS)
@@ -548,6 +550,8 @@ def main(argv=None) -> int:
     text = table(results)
     print(text)
     results["table"] = text
+    if args.out is None:  # a smoke run never overwrites the committed full run
+        args.out = QUICK_RESULTS if args.quick else RESULTS
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=1) + "\n")
     print(f"wrote {args.out}")

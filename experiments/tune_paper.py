@@ -206,12 +206,15 @@ def markdown_table(rows: list[dict]) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="experiments/results/tuning")
+    parser.add_argument("--out", default=None, help="default experiments/results/tuning, or "
+                        "experiments/results/tuning-quick with --quick")
     parser.add_argument("--quick", action="store_true", help="tiny smoke run")
     parser.add_argument("--examples", default=",".join(EXAMPLES))
     args = parser.parse_args()
     settings = QUICK if args.quick else FULL
-    out = pathlib.Path(args.out)
+    # A smoke run never overwrites the committed study.
+    default = "experiments/results/tuning-quick" if args.quick else "experiments/results/tuning"
+    out = pathlib.Path(args.out or default)
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     rows = []
