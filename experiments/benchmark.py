@@ -95,7 +95,8 @@ def ellipse_batch(defuzz: str, batch: int, steps: int, seed: int = 0):
     # count the diverged runs and the gradient part refuses a non-finite loss.
     spread = np.array([0.25, 0.25, 0.05, 0.0, 0.01, 0.05, 0.0, 0.0, 0.0, 0.0])
     x0 = np.asarray(base.initial_state) + rng.normal(size=(batch, 10)) * spread
-    return dataclasses.replace(stacked, initial_state=jnp.asarray(x0, dtype=base.initial_state.dtype))
+    x0 = jnp.asarray(x0, dtype=base.initial_state.dtype)
+    return dataclasses.replace(stacked, initial_state=x0)
 
 
 def best_time(fn, *args, repeats: int = 3) -> tuple[float, dict]:
@@ -268,7 +269,10 @@ def skfuzzy_controller():
     ]
     table = paper_rule_indices(7)
     rules = [
-        ctrl.Rule(e[LABELS_7[a]] & ec[LABELS_7[b]], [out[LABELS_7[table[o, a, b]]] for o, out in enumerate(outs)])
+        ctrl.Rule(
+            e[LABELS_7[a]] & ec[LABELS_7[b]],
+            [out[LABELS_7[table[o, a, b]]] for o, out in enumerate(outs)],
+        )
         for a in range(7)
         for b in range(7)
     ]
@@ -308,7 +312,8 @@ def part_fuzzy(n_jax, n_skfuzzy, repeats) -> list[dict]:
              # skfuzzy's centroid integrates the sampled set piecewise linearly: close to ours.
              "max_abs_difference_to_skfuzzy": float(np.max(np.abs(ours - np.array(sk))))}
         )
-        print(f"  fuzzy {mode:8s}: jax {n_jax / t:12,.0f} points/s, skfuzzy {sk_rate:8,.0f}", flush=True)
+        print(f"  fuzzy {mode:8s}: jax {n_jax / t:12,.0f} points/s, skfuzzy {sk_rate:8,.0f}",
+              flush=True)
     return rows
 
 
@@ -326,7 +331,8 @@ def part_compile(horizons, batch) -> list[dict]:
             program.lower(scenarios, False, shared_leaves(scenarios)).compile()  # no cache
             rows.append({"defuzz": mode, "steps": steps, "batch": batch,
                          "compile_seconds": time.perf_counter() - start, "load": os.getloadavg()})
-            print(f"  compile {mode:8s} {steps:6d} steps: {rows[-1]['compile_seconds']:.2f} s", flush=True)
+            seconds = rows[-1]["compile_seconds"]
+            print(f"  compile {mode:8s} {steps:6d} steps: {seconds:.2f} s", flush=True)
     return rows
 
 
@@ -448,7 +454,8 @@ def _subprocess(args: list[str], host_devices: int | None = None) -> object:
     for line in out.stdout.splitlines():
         if not line.startswith("RESULT "):
             print(line, flush=True)
-    return json.loads(next(l for l in out.stdout.splitlines() if l.startswith("RESULT "))[7:])
+    result = next(line for line in out.stdout.splitlines() if line.startswith("RESULT "))
+    return json.loads(result[7:])
 
 
 def _sizes(quick: bool) -> dict:

@@ -35,12 +35,12 @@ from jaxauv.paths import TanhPath as TanhPath
 from jaxauv.scenario import Scenario as Scenario
 from jaxauv.scenario import build_scenario as build_scenario
 from jaxauv.scenario import paper_scenario as paper_scenario
-from jaxauv.scenario import stack as stack_scenarios
+from jaxauv.scenario import stack as stack_scenarios  # noqa: F401 (re-exported, renamed)
 from jaxauv.scenario_file import dump_config as dump_config
 from jaxauv.scenario_file import load_config as load_config
 from jaxauv.scenario_file import load_scenario as load_scenario
 from jaxauv.scenario_file import save_scenario as save_scenario
-from jaxauv.scenario_file import validate as validate_config
+from jaxauv.scenario_file import validate as validate_config  # noqa: F401 (re-exported, renamed)
 from jaxauv.uncertainty import CurrentUncertainty as CurrentUncertainty
 from jaxauv.uncertainty import InitialStateUncertainty as InitialStateUncertainty
 from jaxauv.uncertainty import ModelErrorUncertainty as ModelErrorUncertainty

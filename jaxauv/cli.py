@@ -178,8 +178,10 @@ def run_metrics(scenario, trajectory, compile_time: float, run_time: float) -> d
         "first_bad_time": first_bad * T if diverged else None,
         "compile_time": compile_time,
         "run_time": run_time,
-        "final_speeds": dict(zip(SPEED_NAMES, map(float, velocity[-1]))),
-        "mean_speeds_last_10_percent": dict(zip(SPEED_NAMES, map(float, settled.mean(axis=0)))),
+        "final_speeds": dict(zip(SPEED_NAMES, map(float, velocity[-1]), strict=True)),
+        "mean_speeds_last_10_percent": dict(
+            zip(SPEED_NAMES, map(float, settled.mean(axis=0)), strict=True)
+        ),
         "units": {
             "mse": "m^2", "mae": "m", "max_error": "m", "duration": "s", "control_period": "s",
             "first_bad_time": "s", "compile_time": "s", "run_time": "s",

@@ -73,7 +73,7 @@ class SumDisturbance:
 
     def force(self, t: jax.Array, plant: PlantParams, held=None) -> jax.Array:
         held = held if held is not None else (None,) * len(self.parts)
-        return sum(p.force(t, plant, h) for p, h in zip(self.parts, held))
+        return sum(p.force(t, plant, h) for p, h in zip(self.parts, held, strict=True))
 
 
 EXAMPLE1_COEFFICIENTS = (0.02, 0.05, 0.05, 0.02, 0.2)

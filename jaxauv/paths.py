@@ -7,7 +7,7 @@ user-defined path needs only its position.
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
@@ -44,7 +44,8 @@ class EllipsePath:
 
     def __call__(self, s: jax.Array) -> jax.Array:
         c, sn = jnp.cos(self.rate * s), jnp.sin(self.rate * s)
-        return jnp.stack([self.radius * c, self.radius * sn, self.depth_amplitude * sn + self.depth])
+        z = self.depth_amplitude * sn + self.depth
+        return jnp.stack([self.radius * c, self.radius * sn, z])
 
 
 @pytree_dataclass

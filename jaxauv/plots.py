@@ -161,7 +161,7 @@ def _time_series(
     for i, (ylabel, values) in enumerate(series):
         ax = flat[i]
         _shade(ax, windows, span, label=(i == 0))
-        for run, color in zip(prepared, colors):
+        for run, color in zip(prepared, colors, strict=True):
             if include(run):
                 _line(ax, run, run.t, values(run), color, label=(i == 0))
         ax.set_ylabel(ylabel)
@@ -205,7 +205,7 @@ def path_3d(runs: Runs, path, s_range: tuple[float, float] | None = None) -> Fig
     fig = _figure(8.0, 6.5)
     ax = fig.add_subplot(projection="3d")
     ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], "k--", lw=1.2, label="reference path")
-    for run, color in zip(prepared, _colors(len(prepared))):
+    for run, color in zip(prepared, _colors(len(prepared)), strict=True):
         p = run.state[:, :3]
         ax.plot(p[:, 0], p[:, 1], p[:, 2], color=color, lw=1.2, label=run.label)
         if run.diverged and len(p):
@@ -233,7 +233,7 @@ def path_xy(runs: Runs, path, s_range: tuple[float, float] | None = None) -> Fig
     fig = _figure(7.0, 6.5)
     ax = fig.add_subplot()
     ax.plot(ref[:, 0], ref[:, 1], "k--", lw=1.2, label="reference path")
-    for run, color in zip(prepared, _colors(len(prepared))):
+    for run, color in zip(prepared, _colors(len(prepared)), strict=True):
         _line(ax, run, run.state[:, 0], run.state[:, 1], color, label=True)
     starts = np.array([r.state[0, :2] for r in prepared if len(r.state)])
     if len(starts):
@@ -321,7 +321,7 @@ def gains(runs: Runs, windows: Windows = ()) -> Figure:
         for g, gain in enumerate(GAIN_NAMES):
             ax = axes[c, g]
             _shade(ax, windows, span, label=(c == 0 and g == 0))
-            for run, color in zip(prepared, colors):
+            for run, color in zip(prepared, colors, strict=True):
                 if _has_gains(run):
                     _line(ax, run, run.t, run.gains[:, c, g], color, label=(c == 0 and g == 0))
             ax.set_title(f"${gain}$, {CHANNEL_NAMES[channel]}", fontsize="medium")

@@ -29,7 +29,7 @@ from jaxauv.controllers import (
     PIDGains,
 )
 from jaxauv.guidance import GuidanceParams
-from jaxauv.params import PARAM_NAMES, PlantParams, model_params, nominal
+from jaxauv.params import PlantParams, model_params, nominal
 from jaxauv.paths import PATH_KINDS
 
 
@@ -81,9 +81,13 @@ DEFAULTS: dict[str, Any] = {
         "kd0": [0.1, 1.0, 1.0],
         "input_scale": [[1.0, 1.0], [1.0, 1.0], [1.0, 1.0]],
         "output_scale": [[0.05, 0.05, 0.05], [1.0, 1.0, 1.0], [1.0, 1.0, 1.0]],
-        "backstepping": {"c_theta": 0.6, "c_psi": 0.6, "k": [1000.0, 4000.0, 4000.0, 4000.0, 4000.0]},
+        "backstepping": {
+            "c_theta": 0.6, "c_psi": 0.6, "k": [1000.0, 4000.0, 4000.0, 4000.0, 4000.0]
+        },
     },
-    "fuzzy": {"family": "triangular", "sets": 7, "tnorm": "min", "defuzz": "centroid", "resolution": 101},
+    "fuzzy": {
+        "family": "triangular", "sets": 7, "tnorm": "min", "defuzz": "centroid", "resolution": 101
+    },
     "plant": {"params": "nominal"},
     "disturbance": {
         "kind": "paper",
@@ -119,7 +123,9 @@ def merge_defaults(config: dict) -> dict:
         if isinstance(default, dict) and isinstance(given, dict):
             out = copy.deepcopy(default)
             for key, value in given.items():
-                out[key] = merge(default.get(key), value) if key in default else copy.deepcopy(value)
+                out[key] = (
+                    merge(default.get(key), value) if key in default else copy.deepcopy(value)
+                )
             return out
         return copy.deepcopy(given)
 

@@ -43,7 +43,8 @@ def test_trajectory_layout(ellipse_fuzzy):
     assert tr.error.shape == (n, 3) and tr.tau.shape == (n, 3) and tr.gains.shape == (n, 3, 3)
     np.testing.assert_allclose(tr.t[:3], [0.0, 0.05, 0.1], rtol=1e-15)
     # Sample 0 holds the initial state (SPEC §6) and the PID gains of a fuzzy PID move.
-    np.testing.assert_array_equal(tr.state[0], [64.0, 3.0, 0.0, 0.0, 3 * np.pi / 4, 1.5, 0, 0, 0, 0])
+    initial = [64.0, 3.0, 0.0, 0.0, 3 * np.pi / 4, 1.5, 0, 0, 0, 0]
+    np.testing.assert_array_equal(tr.state[0], initial)
     assert np.ptp(np.asarray(tr.gains[:, 1, 0])) > 0.1
 
 
@@ -57,7 +58,9 @@ def _eight_scenarios():
         model = c.model.scaled({k: 1.0 + 0.02 * i for k in c.model.as_dict()})
         controller = dataclasses.replace(c, gains=gains, model=model)
         disturbance = dataclasses.replace(
-            base.disturbance, amplitude=jnp.asarray(0.1 + 0.02 * i), window=jnp.array([5.0 + i, 20.0])
+            base.disturbance,
+            amplitude=jnp.asarray(0.1 + 0.02 * i),
+            window=jnp.array([5.0 + i, 20.0]),
         )
         x0 = base.initial_state.at[1].add(0.5 * i)
         out.append(
@@ -106,21 +109,27 @@ def test_jit_equals_eager():
         eager = jaxauv.simulate(scenario)
     for name in ("state", "error", "tau", "gains"):
         # XLA may fuse/reassociate floating point: agree to rounding, 1e-12 relative.
-        np.testing.assert_allclose(getattr(compiled, name), getattr(eager, name), rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(
+            getattr(compiled, name), getattr(eager, name), rtol=1e-12, atol=1e-9
+        )
 
 
 def test_diverging_member_is_flagged_and_others_exact():
     scenarios = _eight_scenarios()[:3]
     c = scenarios[1].controller
     # Negative pitch gains: the pitch loop runs away and |θ| passes the limit.
-    bad_gains = dataclasses.replace(c.gains, kp=c.gains.kp.at[1].set(-5.0), kd=c.gains.kd.at[1].set(-5.0))
-    scenarios[1] = dataclasses.replace(scenarios[1], controller=dataclasses.replace(c, gains=bad_gains))
+    bad_gains = dataclasses.replace(
+        c.gains, kp=c.gains.kp.at[1].set(-5.0), kd=c.gains.kd.at[1].set(-5.0)
+    )
+    bad = dataclasses.replace(c, gains=bad_gains)
+    scenarios[1] = dataclasses.replace(scenarios[1], controller=bad)
     batch = jaxauv.simulate_batch(stack(scenarios))
     assert list(np.asarray(batch.status.diverged)) == [False, True, False]
     first_bad = int(batch.status.first_bad[1])
     assert 0 < first_bad < scenarios[1].n_samples
     assert np.all(np.isfinite(np.asarray(batch.state)))  # frozen, not NaN
-    assert np.isnan(metrics.mse(batch)[1]) and np.isfinite(np.asarray(metrics.mse(batch))[[0, 2]]).all()
+    mse = np.asarray(metrics.mse(batch))
+    assert np.isnan(mse[1]) and np.isfinite(mse[[0, 2]]).all()
     for i in (0, 2):
         alone = jaxauv.simulate(scenarios[i])
         np.testing.assert_allclose(batch.state[i], alone.state, rtol=1e-12, atol=1e-12)
@@ -133,7 +142,8 @@ def test_summary_equals_trajectory_metrics():
     # The in-loop sums and the post-hoc means add the same terms in the same order.
     np.testing.assert_allclose(summary.mse, metrics.mse(tr), rtol=1e-12)
     np.testing.assert_allclose(summary.mae, metrics.mae(tr), rtol=1e-12)
-    np.testing.assert_allclose(summary.max_error, np.linalg.norm(tr.error, axis=1).max(), rtol=1e-12)
+    worst = np.linalg.norm(tr.error, axis=1).max()
+    np.testing.assert_allclose(summary.max_error, worst, rtol=1e-12)
 
 
 def test_program_size_does_not_grow_with_horizon():

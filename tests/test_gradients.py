@@ -87,7 +87,7 @@ def test_grad_matches_central_differences(smooth, name, indices):
         # A 1200-step run carries ~1e-13 relative rounding noise, so h is not tiny: the
         # measured FD plateau lies between 1e-5 and 1e-3 relative step.
         h = 1e-4 * max(abs(x[i]), 1e-2)
-        def at(delta):
+        def at(delta, i=i):
             v = x.copy()
             v[i] += delta
             return float(loss({**t0, name: jnp.asarray(v.reshape(np.shape(t0[name])))}))

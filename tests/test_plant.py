@@ -62,7 +62,8 @@ def _scipy_run(scenario, start, taus):
     out = [y]
     for k, tau in enumerate(taus):
         sol = solve_ivp(
-            f, ((START + k) * HOLD, (START + k + 1) * HOLD), y, method="DOP853", rtol=1e-12, atol=1e-12,
+            f, ((START + k) * HOLD, (START + k + 1) * HOLD), y,
+            method="DOP853", rtol=1e-12, atol=1e-12,
             args=(jnp.asarray(tau),),
         )
         y = sol.y[:, -1]

@@ -110,7 +110,8 @@ class EllipseFuzzyPID:
         a = self.omega_p * s
         c, sn = np.cos(a), np.sin(a)
         # p'(s) of the ellipse, by hand.
-        xp, yp, zp = -self.R * self.omega_p * sn, self.R * self.omega_p * c, self.a_z * self.omega_p * c
+        w = self.omega_p
+        xp, yp, zp = -self.R * w * sn, self.R * w * c, self.a_z * w * c
         h = np.hypot(xp, yp)
         norm = np.sqrt(h * h + zp * zp)
         cps, sps, cth, sth = xp / h, yp / h, h / norm, -zp / norm
@@ -147,14 +148,17 @@ class EllipseFuzzyPID:
             (p["m22"] * v * r - p["m33"] * w * q - p["d11"] * u + tau[0] + tw[0]) / p["m11"],
             (-p["m11"] * u * r - p["d22"] * v + tw[1]) / p["m22"],
             (p["m11"] * u * q - p["d33"] * w + tw[2]) / p["m33"],
-            ((p["m33"] - p["m11"]) * u * w - p["d55"] * q - p["W"] * p["GML"] * sth + tau[1] + tw[3])
+            ((p["m33"] - p["m11"]) * u * w - p["d55"] * q - p["W"] * p["GML"] * sth
+             + tau[1] + tw[3])
             / p["m55"],
             ((p["m11"] - p["m22"]) * u * v - p["d66"] * r + tau[2] + tw[4]) / p["m66"],
         )
 
     def disturbance(self, t: float) -> np.ndarray:
         on = self.window[0] <= t <= self.window[1]
-        return self.dist_force * ((1.0 + self.dist_a * math.sin(self.dist_omega * t)) if on else 0.0)
+        if not on:
+            return self.dist_force * 0.0
+        return self.dist_force * (1.0 + self.dist_a * math.sin(self.dist_omega * t))
 
     # -- fuzzy scheduler (SPEC §5) -----------------------------------------------------
 
@@ -249,20 +253,21 @@ class EllipseFuzzyPID:
                 (md["m22"] - md["m11"]) * u * v + md["d66"] * r + md["m66"] * a[2],
             )
             # RK4 of (X, s) with τ held; ṡ from guidance at each stage (SPEC §6).
-            tw0, tw_half, tw1 = self.disturbance(t), self.disturbance(t + 0.5 * T), self.disturbance(t + T)
+            tw0 = self.disturbance(t)
+            tw_half, tw1 = self.disturbance(t + 0.5 * T), self.disturbance(t + T)
             k1 = (self.dynamics(X, tau, tw0), s_dot)
-            X2 = [xi + 0.5 * T * di for xi, di in zip(X, k1[0])]
+            X2 = [xi + 0.5 * T * di for xi, di in zip(X, k1[0], strict=True)]
             s2 = s + 0.5 * T * k1[1]
             k2 = (self.dynamics(X2, tau, tw_half), self.guidance(*X2[:3], s2, full=False))
-            X3 = [xi + 0.5 * T * di for xi, di in zip(X, k2[0])]
+            X3 = [xi + 0.5 * T * di for xi, di in zip(X, k2[0], strict=True)]
             s3 = s + 0.5 * T * k2[1]
             k3 = (self.dynamics(X3, tau, tw_half), self.guidance(*X3[:3], s3, full=False))
-            X4 = [xi + T * di for xi, di in zip(X, k3[0])]
+            X4 = [xi + T * di for xi, di in zip(X, k3[0], strict=True)]
             s4 = s + T * k3[1]
             k4 = (self.dynamics(X4, tau, tw1), self.guidance(*X4[:3], s4, full=False))
             X = [
                 xi + (T / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-                for xi, a1, a2, a3, a4 in zip(X, k1[0], k2[0], k3[0], k4[0])
+                for xi, a1, a2, a3, a4 in zip(X, k1[0], k2[0], k3[0], k4[0], strict=True)
             ]
             s = s + (T / 6.0) * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
             err_sq = xe * xe + ye * ye + ze * ze
