@@ -34,7 +34,8 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path[:0] = [str(HERE.parent), str(HERE)]
-# Kernel-level trace events on the CPU backend; must be set before JAX starts.
+# Asks XLA:CPU for per-kernel trace events (jaxlib 0.10 emits them without it too); read
+# when JAX starts, so set before it is imported.
 os.environ["XLA_FLAGS"] = os.environ.get("XLA_FLAGS", "") + " --xla_cpu_enable_xprof_traceme=true"
 
 _TABLES = ("FileNames", "FunctionNames", "FileLocations", "StackFrames")

@@ -2,6 +2,7 @@
 central finite differences, float64, over a 60 s run (diffrax ``test_adjoint.py`` style)."""
 
 import dataclasses
+import subprocess
 import sys
 from pathlib import Path
 
@@ -117,3 +118,19 @@ def test_gain_gradient_keeps_only_the_schedulers_partials(defuzz):
     rules): a gradient that fell back to those would still be right, and this would notice."""
     files = residuals.by_file(residuals.saved_residuals(defuzz))
     assert files["jaxauv/fuzzy.py"] == 18, files
+
+
+def test_profile_loops_attributes_the_gradients_two_loops():
+    """``experiments/profile_loops.py``, which the README's account of the gradient's cost
+    quotes, still finds the forward and backward loops' kernels in the trace and their source
+    files in XLA's metadata (in a subprocess: its trace flag must be set before JAX starts)."""
+    script = Path(__file__).parents[1] / "experiments" / "profile_loops.py"
+    result = subprocess.run(
+        [sys.executable, str(script), "--batch", "8", "--steps", "5"],
+        capture_output=True, text=True, timeout=300, check=True,
+    )
+    lines = result.stdout.splitlines()
+    assert lines[0].startswith("wall: forward "), result.stdout
+    loops = {line.split(":")[0]: line for line in lines if line.startswith("loop ")}
+    assert set(loops) == {"loop 0", "loop 1"}, result.stdout
+    assert "fuzzy.py" in loops["loop 0"] and "plant.py" in loops["loop 1"], result.stdout
