@@ -64,6 +64,8 @@ QUICK = {"steps": 4, "batch": 4, "train_duration": 20.0, "validation_size": 16,
 OBJECTIVE = optimize.Objective(mse=1.0, divergence_penalty=100.0, pitch_barrier=10.0,
                                pitch_safe=0.8)
 LEARNING_RATE = 0.05
+OUT = "experiments/results/tuning"
+QUICK_OUT = "experiments/results/tuning-quick"  # untracked: a smoke run's output
 ES_RUNS_FACTOR = 8
 
 
@@ -206,15 +208,13 @@ def markdown_table(rows: list[dict]) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default=None, help="default experiments/results/tuning, or "
-                        "experiments/results/tuning-quick with --quick")
+    parser.add_argument("--out", default=None, help=f"default {OUT}, or {QUICK_OUT} with --quick")
     parser.add_argument("--quick", action="store_true", help="tiny smoke run")
     parser.add_argument("--examples", default=",".join(EXAMPLES))
     args = parser.parse_args()
     settings = QUICK if args.quick else FULL
     # A smoke run never overwrites the committed study.
-    default = "experiments/results/tuning-quick" if args.quick else "experiments/results/tuning"
-    out = pathlib.Path(args.out or default)
+    out = pathlib.Path(args.out or (QUICK_OUT if args.quick else OUT))
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     rows = []
