@@ -123,7 +123,8 @@ def test_gain_gradient_keeps_only_the_schedulers_partials(defuzz):
 def test_profile_loops_attributes_the_gradients_two_loops():
     """``experiments/profile_loops.py``, which the README's account of the gradient's cost
     quotes, still finds the forward and backward loops' kernels in the trace and their source
-    files in XLA's metadata (in a subprocess: its trace flag must be set before JAX starts)."""
+    files in XLA's metadata (in a subprocess, where the script sets its trace flag before JAX
+    starts)."""
     script = Path(__file__).parents[1] / "experiments" / "profile_loops.py"
     result = subprocess.run(
         [sys.executable, str(script), "--batch", "8", "--steps", "5"],
