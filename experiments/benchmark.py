@@ -72,17 +72,20 @@ def machine_info() -> dict:
     }
 
 
-def ellipse_batch(defuzz: str, batch: int, steps: int, seed: int = 0):
+def ellipse_batch(defuzz: str, batch: int, steps: int, seed: int = 0, controller: str = "fuzzy"):
     """B paper ellipse fuzzy-PID scenarios (every leaf with axis B), initial states spread
     around the paper's (as a Monte Carlo over initial conditions would). The other leaves are
-    equal across the batch, so ``summarize_batch`` keeps them once."""
+    equal across the batch, so ``summarize_batch`` keeps them once. ``controller``: another of
+    the paper's controllers (``defuzz`` is then unused), for comparisons without the fuzzy
+    scheduler."""
     import jax
     import jax.numpy as jnp
     import numpy as np
 
     from jaxauv.scenario import paper_scenario
 
-    base = paper_scenario("ellipse", "fuzzy", duration=steps * 0.05, fuzzy={"defuzz": defuzz})
+    fuzzy = {"fuzzy": {"defuzz": defuzz}} if controller == "fuzzy" else {}
+    base = paper_scenario("ellipse", controller, duration=steps * 0.05, **fuzzy)
     stacked = jax.tree_util.tree_map(
         lambda x: jnp.broadcast_to(jnp.asarray(x), (batch, *jnp.shape(x))), base
     )

@@ -10,6 +10,7 @@ kernel's instructions come from (XLA's stack-frame metadata)::
     python experiments/profile_loops.py                          # value_and_grad, exact, B = 4096
     python experiments/profile_loops.py --what forward --top 10
     python experiments/profile_loops.py --defuzz centroid --batch 64 --steps 400
+    python experiments/profile_loops.py --controller pid2      # the same loop, no scheduler
 
 Kernel times are thread time: XLA:CPU splits large kernels over both cores and runs a step's
 independent kernels concurrently, so a loop's sum is not its wall time (a change that shrinks
@@ -125,6 +126,8 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--what", default="vag", choices=["vag", "forward"])
     p.add_argument("--defuzz", default="exact", choices=["exact", "centroid", "centre_of_sets"])
+    p.add_argument("--controller", default="fuzzy", choices=["fuzzy", "pid1", "pid2"],
+                   help="the paper's controller (a PID has no scheduler; --defuzz unused)")
     p.add_argument("--batch", type=int, default=4096)
     p.add_argument("--steps", type=int, default=100)
     p.add_argument("--top", type=int, default=0, help="largest kernels to list per loop")
@@ -136,7 +139,7 @@ def main(argv=None) -> int:
     import benchmark
 
     forward, vag, gains = benchmark._gain_loss(
-        benchmark.ellipse_batch(args.defuzz, args.batch, args.steps)
+        benchmark.ellipse_batch(args.defuzz, args.batch, args.steps, controller=args.controller)
     )
     if args.what == "vag":
         _print_wall_split(benchmark, forward, gains)
@@ -161,7 +164,8 @@ def main(argv=None) -> int:
         by_file[loop][source] += e.get("dur", 0) / 1e3
         by_kernel[loop][e["name"]] += e.get("dur", 0) / 1e3
         runs[loop] += 1
-    print(f"{args.what}, {args.defuzz}, B = {args.batch}, {args.steps} steps: kernel time in ms")
+    case = args.defuzz if args.controller == "fuzzy" else args.controller
+    print(f"{args.what}, {case}, B = {args.batch}, {args.steps} steps: kernel time in ms")
     for loop in sorted(by_file):
         total = sum(by_file[loop].values())
         print(f"{loop}: {total:,.0f} ms over {runs[loop] / args.steps:.0f} kernel runs per step; "

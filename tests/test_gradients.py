@@ -120,18 +120,20 @@ def test_gain_gradient_keeps_only_the_schedulers_partials(defuzz):
     assert files["jaxauv/fuzzy.py"] == 18, files
 
 
-def test_profile_loops_attributes_the_gradients_two_loops():
+@pytest.mark.parametrize("controller", ["fuzzy", "pid2"])
+def test_profile_loops_attributes_the_gradients_two_loops(controller):
     """``experiments/profile_loops.py``, which the README's account of the gradient's cost
     quotes, still finds the forward and backward loops' kernels in the trace and their source
     files in XLA's metadata (in a subprocess, where the script sets its trace flag before JAX
-    starts)."""
+    starts); with a PID, the same loops without the scheduler."""
     script = Path(__file__).parents[1] / "experiments" / "profile_loops.py"
     result = subprocess.run(
-        [sys.executable, str(script), "--batch", "8", "--steps", "5"],
+        [sys.executable, str(script), "--batch", "8", "--steps", "5", "--controller", controller],
         capture_output=True, text=True, timeout=300, check=True,
     )
     lines = result.stdout.splitlines()
     assert lines[0].startswith("wall: forward "), result.stdout
     loops = {line.split(":")[0]: line for line in lines if line.startswith("loop ")}
     assert set(loops) == {"loop 0", "loop 1"}, result.stdout
-    assert "fuzzy.py" in loops["loop 0"] and "plant.py" in loops["loop 1"], result.stdout
+    assert "plant.py" in loops["loop 0"] and "plant.py" in loops["loop 1"], result.stdout
+    assert ("fuzzy.py" in loops["loop 0"]) == (controller == "fuzzy"), result.stdout
