@@ -339,11 +339,11 @@ def part_compile(horizons, batch) -> list[dict]:
     return rows
 
 
-def _gain_loss(scenarios, checkpoint=False):
-    """MSE averaged over the batch as a function of the initial gains (kp0, ki0, kd0),
-    through the public ``summarize_batch``, as a user would write it: the traced gains run
-    batched, the leaves equal across the batch are kept once."""
-    import jax
+def gain_loss(scenarios, checkpoint=False):
+    """``(loss, gains)``: the MSE averaged over the batch as a function of the initial gains
+    (kp0, ki0, kd0), through the public ``summarize_batch``, as a user would write it (the
+    traced gains run batched, the leaves equal across the batch are kept once), and the
+    scenarios' own gains to evaluate it at."""
     import jax.numpy as jnp
 
     import jaxauv
@@ -355,7 +355,15 @@ def _gain_loss(scenarios, checkpoint=False):
         return jnp.mean(jaxauv.summarize_batch(s, checkpoint=checkpoint).mse)
 
     g = scenarios.controller.gains
-    return jax.jit(loss), jax.jit(jax.value_and_grad(loss)), {"kp": g.kp, "ki": g.ki, "kd": g.kd}
+    return loss, {"kp": g.kp, "ki": g.ki, "kd": g.kd}
+
+
+def _gain_loss(scenarios, checkpoint=False):
+    """``gain_loss``'s loss and its ``value_and_grad``, each jitted, and the gains."""
+    import jax
+
+    loss, gains = gain_loss(scenarios, checkpoint)
+    return jax.jit(loss), jax.jit(jax.value_and_grad(loss)), gains
 
 
 def _require_finite(mode, batch, steps, loss, grad) -> None:
