@@ -228,7 +228,9 @@ def _scan(scenario: Scenario, record: bool, checkpoint: bool, observer, held=Non
         return (carry, observed), (rec if record else None)
 
     if checkpoint:
-        body = jax.checkpoint(body)
+        # A scan body: no CSE barriers needed (JAX's advice), and the B = 256, 4000-step
+        # gradient ran about 4% faster without them, in the same memory.
+        body = jax.checkpoint(body, prevent_cse=False)
     ks = jnp.arange(scenario.n_samples, dtype=jnp.int32)
     if lanes is None:
         held = scenario.disturbance.sequence(scenario.n_samples, scenario.control_period)
