@@ -146,8 +146,8 @@ def truncated_rollout(scenario: Scenario, segment: int, checkpoint: bool = True,
             observed = observer.update(observed, inputs[0], record, carry)
         return (carry, observed), None
 
-    if checkpoint:
-        sample = jax.checkpoint(sample)
+    if checkpoint:  # a scan body, as in jaxauv.closed_loop._scan: no CSE barriers needed
+        sample = jax.checkpoint(sample, prevent_cse=False)
 
     def run_segment(state, inputs):
         carry, observed = state
