@@ -118,8 +118,10 @@ def rk4_hold(scenario: Scenario, tau, held, t, X, s, h, first_rate=None):
     their many intermediates (sines, cosines, products) for every sample. Forward runs are
     unchanged; ``value_and_grad`` of the exact-centroid loop ran 16% faster at B = 4096.
     ``prevent_cse=False``, as JAX advises inside a ``scan`` (where this runs): the barriers
-    that keep XLA from merging the recomputation with the forward pass are not needed there,
-    and the backward loop ran 3-4% faster without them (same gradients, to the bit).
+    that keep XLA from merging the recomputation with the forward pass are not needed there.
+    On this CPU backend it makes no difference to the wall time (in-process interleaved A/B,
+    best of 7, B = 4096: the pullback 0.740 s with the barriers, 0.749 s without) and the
+    gradients are the same to the bit, so it is kept as JAX's documented setting for a scan.
     """
     f = jax.checkpoint(functools.partial(_state_rate, scenario, tau, held), prevent_cse=False)
     k1 = first_rate if first_rate is not None else f(t, X, s)
@@ -228,8 +230,7 @@ def _scan(scenario: Scenario, record: bool, checkpoint: bool, observer, held=Non
         return (carry, observed), (rec if record else None)
 
     if checkpoint:
-        # A scan body: no CSE barriers needed (JAX's advice), and the B = 256, 4000-step
-        # gradient ran about 4% faster without them, in the same memory.
+        # A scan body: no CSE barriers needed (JAX's advice); the same memory without them.
         body = jax.checkpoint(body, prevent_cse=False)
     ks = jnp.arange(scenario.n_samples, dtype=jnp.int32)
     if lanes is None:
