@@ -102,14 +102,14 @@ def _kernel_owners(hlo: str):
     return owners
 
 
-def _print_wall_split(benchmark, loss, gains, passes: int = 3) -> None:
-    """Wall time of the forward pass, of reverse mode's forward part (the primal and its
-    residuals, ``jax.vjp``) and of its backward part (the pullback) of ``loss`` (not jitted,
-    as ``value_and_grad`` differentiates it), best of ``passes`` interleaved."""
+def _print_wall_split(benchmark, loss, forward, gains, passes: int = 3) -> None:
+    """Wall time of the forward pass ``forward`` (``loss`` jitted), of reverse mode's forward
+    part (the primal and its residuals, ``jax.vjp`` of ``loss``, not jitted, as
+    ``value_and_grad`` differentiates it) and of its backward part (the pullback), best of
+    ``passes`` interleaved."""
     import jax
     import jax.numpy as jnp
 
-    forward = jax.jit(loss)
     primal_and_residuals = jax.jit(lambda x: jax.vjp(loss, x))
     _, pullback = primal_and_residuals(gains)
     backward = jax.jit(lambda f: f(jnp.ones(())))
@@ -143,7 +143,7 @@ def main(argv=None) -> int:
     )
     forward, vag = jax.jit(loss), jax.jit(jax.value_and_grad(loss))
     if args.what == "vag":
-        _print_wall_split(benchmark, loss, gains)
+        _print_wall_split(benchmark, loss, forward, gains)
     compiled = (vag if args.what == "vag" else forward).lower(gains).compile()
     owners = _kernel_owners(compiled.as_text())
     jax.block_until_ready(compiled(gains))  # warm-up, untraced
