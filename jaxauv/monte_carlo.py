@@ -29,7 +29,9 @@ array is assembled from each process's shards (``jax.make_array_from_callback``)
 are gathered to every process (``multihost_utils.process_allgather``).
 
 The command ``jaxauv montecarlo SCENARIO.toml --n 4096 --out DIR`` (see :func:`register`)
-writes ``metrics.npz``, ``summary.json`` and plots.
+writes ``metrics.npz``, ``summary.json`` and plots; with ``--distributed`` (or
+``--coordinator``, ``--num-processes``, ``--process-id``) each process it is started in joins
+first, and process 0 alone writes.
 """
 
 from __future__ import annotations
@@ -843,6 +845,25 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
         "--duration", type=float, default=None, help="replace the scenario's duration [s]"
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    group = p.add_argument_group(
+        "several processes (hosts)",
+        # Line breaks by hand: the parser's formatter keeps descriptions as written.
+        "Start the same command in every process: each joins with\n"
+        "jax.distributed.initialize() before anything else, each chunk is sharded over all\n"
+        "processes' devices, and process 0 alone writes DIR and the progress bar. Under SLURM,\n"
+        "Open MPI, Kubernetes or Cloud TPU, --distributed alone finds the coordinator, the\n"
+        "process count and this process's id; elsewhere give all three.",
+    )
+    group.add_argument("--distributed", action="store_true", help="join a multi-process run")
+    group.add_argument(
+        "--coordinator", metavar="HOST:PORT", default=None, help="process 0's address"
+    )
+    group.add_argument(
+        "--num-processes", type=int, default=None, metavar="N", help="how many processes"
+    )
+    group.add_argument(
+        "--process-id", type=int, default=None, metavar="I", help="this one's, 0 ... N-1"
+    )
 
 
 class ProgressBar:
@@ -983,8 +1004,32 @@ def run_command(args: argparse.Namespace) -> int:
         return 2
 
 
+def _join_processes(args: argparse.Namespace) -> None:
+    """``jax.distributed.initialize`` from the command's options, if it is asked for; it must
+    come before any JAX array exists (reading the scenario file makes some)."""
+    given = {
+        "coordinator_address": args.coordinator,
+        "num_processes": args.num_processes,
+        "process_id": args.process_id,
+    }
+    if not args.distributed and all(v is None for v in given.values()):
+        return
+    for name, value, minimum in (
+        ("--num-processes", args.num_processes, 1),
+        ("--process-id", args.process_id, 0),
+    ):
+        if value is not None and value < minimum:
+            raise _UsageError(f"{name} is {value}; expected an integer >= {minimum}")
+    try:
+        jax.distributed.initialize(**{k: v for k, v in given.items() if v is not None})
+    except (RuntimeError, ValueError) as err:
+        raise _UsageError(f"cannot join the distributed run: {err}") from None
+
+
 def _run(args: argparse.Namespace) -> int:
     jax.config.update("jax_enable_x64", True)  # SPEC: float64 by default
+    _join_processes(args)
+    leader = jax.process_index() == 0  # the one process that writes
     try:
         runs, table = load_study(args.scenario, args.duration)
     except (ValueError, OSError) as err:
@@ -1001,9 +1046,10 @@ def _run(args: argparse.Namespace) -> int:
     threshold = table.get("settle_threshold", unc.DEFAULT_SETTLE_THRESHOLD)
     out = pathlib.Path(args.out)
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / ".write-check").write_text("")
-        (out / ".write-check").unlink()
+        if leader:
+            out.mkdir(parents=True, exist_ok=True)
+            (out / ".write-check").write_text("")
+            (out / ".write-check").unlink()
     except OSError as err:
         reason = err.strerror or err
         raise _UsageError(f"cannot write to output directory {out}: {reason}") from None
@@ -1018,7 +1064,8 @@ def _run(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     results: dict[str, MonteCarloResult] = {}
     for (label, scenario), spec in zip(runs, specs, strict=True):
-        bar = None if args.quiet else ProgressBar(f"{label}: " if len(runs) > 1 else "")
+        show = leader and not args.quiet
+        bar = ProgressBar(f"{label}: " if len(runs) > 1 else "") if show else None
         results[label] = montecarlo(
             scenario,
             n,
@@ -1043,10 +1090,13 @@ def _run(args: argparse.Namespace) -> int:
         "chunk_size": first.chunk_size,
         "n_chunks": first.n_chunks,
         "devices": first.n_devices,
+        "processes": jax.process_count(),
         "duration_s": first.duration,
         "settle_threshold_m": threshold,
         "montecarlo_table": "given" if table else "defaults (uncertainty.DEFAULT_TABLE)",
     }
+    if not leader:
+        return 0
     write_outputs(out, results, meta)
     for label, r in results.items():
         s = r.statistics()

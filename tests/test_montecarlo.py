@@ -7,6 +7,7 @@ two cores), which is what these tests pay for.
 import json
 import math
 import os
+import socket
 import subprocess
 import sys
 import textwrap
@@ -322,13 +323,24 @@ def test_sharded_over_two_devices_equals_unsharded():
     assert out["failures"][0] == out["failures"][1]
 
 
-def test_cli_writes_outputs_and_refuses_bad_files(tmp_path, capsys):
-    scenario = tmp_path / "study.toml"
-    scenario.write_text(
+def _study_file(tmp_path) -> Path:
+    path = tmp_path / "study.toml"
+    path.write_text(
         (SCENARIOS / "ellipse_pid1.toml").read_text()
         + "\n[montecarlo]\nseed = 4\n[montecarlo.disturbance]\namplitude = [0.0, 0.3]\n"
         "onset = [0.5, 1.0]\nscale = [0.5, 1.5]\n"
     )
+    return path
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_cli_writes_outputs_and_refuses_bad_files(tmp_path, capsys):
+    scenario = _study_file(tmp_path)
     out = tmp_path / "out"
     rc = mc.main([str(scenario), "--n", "6", "--out", str(out), "--duration", "2", "--quiet"])
     assert rc == 0
@@ -355,6 +367,51 @@ def test_cli_writes_outputs_and_refuses_bad_files(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "montecarlo.n is -3" in err, err
     assert mc.main([str(tmp_path / "missing.toml"), "--out", str(tmp_path / "x")]) == 2
+
+
+def test_cli_over_two_processes_equals_one(tmp_path):
+    """Two processes joined by ``jax.distributed`` on this machine, one CPU device each, as two
+    hosts would be: each chunk is split across them (chunk 3 rounded up to 4, 7 realisations in
+    two chunks, the last padded), process 0 alone writes DIR and the progress bar, and its
+    metrics equal one process's with chunk 3 to the bit."""
+    study, out, port = _study_file(tmp_path), tmp_path / "two", _free_port()
+    args = [str(study), "--n", "7", "--chunk-size", "3", "--duration", "2"]
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}  # one device a process
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-m", "jaxauv.monte_carlo", *args, "--out", str(out),
+             "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2", "--process-id", str(i)],
+            env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )
+        for i in (0, 1)
+    ]
+    try:
+        streams = [p.communicate(timeout=300) for p in procs]
+    finally:
+        for p in procs:
+            p.kill()
+    for p, (_, err) in zip(procs, streams, strict=True):
+        assert p.returncode == 0, err[-3000:]
+    assert "7/7 realisations" in streams[0][1]
+    assert "realisations" not in streams[1][1] and "wrote" not in streams[1][1]
+    summary = json.loads((out / "summary.json").read_text())
+    assert (summary["processes"], summary["devices"], summary["chunk_size"]) == (2, 2, 4)
+
+    one = tmp_path / "one"
+    assert mc.main([*args, "--out", str(one), "--quiet"]) == 0
+    assert json.loads((one / "summary.json").read_text())["processes"] == 1
+    two_processes, one_process = np.load(out / "metrics.npz"), np.load(one / "metrics.npz")
+    assert sorted(two_processes.files) == sorted(one_process.files)
+    for name in one_process.files:
+        np.testing.assert_array_equal(two_processes[name], one_process[name], err_msg=name)
+
+
+@pytest.mark.parametrize("option", [("--num-processes", "0"), ("--process-id", "-1")])
+def test_cli_refuses_bad_process_options(tmp_path, capsys, option):
+    rc = mc.main([str(_study_file(tmp_path)), "--out", str(tmp_path / "x"), *option])
+    assert rc == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"{option[0]} is {option[1]}" in err, err
 
 
 def test_chunk_size_from_memory_budget(base):
