@@ -330,7 +330,9 @@ class MonteCarloResult:
     ``omega``, ``phase``, ``onset``, ``duration``, ``scale``, ``model_factors`` (n, 12),
     ``initial_offset`` (n, 10)), for the models that were on. ``t`` (m,) [s] the times of the
     downsampled samples, ``error_norm`` (n, m) [m] and ``state`` (n, m, 10) when requested
-    (NaN from a diverged run's first bad sample on), else ``None``.
+    (NaN from a diverged run's first bad sample on), else ``None``. ``n_devices``: the
+    devices each chunk was sharded over (all processes'); ``shard_shapes``: the shapes of a
+    chunk's shards on this process's devices.
     """
 
     mse: np.ndarray
