@@ -847,6 +847,13 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
         "--duration", type=float, default=None, help="replace the scenario's duration [s]"
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--float32",
+        action="store_true",
+        help="single precision (default float64): about twice the realisations per second on "
+        "a CPU; the same seed then draws other realisations (JAX's random draws depend on the "
+        "dtype), so compare statistics, not members",
+    )
     group = p.add_argument_group(
         "several processes (hosts)",
         # Line breaks by hand: the parser's formatter keeps descriptions as written.
@@ -998,12 +1005,18 @@ def write_outputs(out: pathlib.Path, results: Mapping[str, MonteCarloResult], me
 
 
 def run_command(args: argparse.Namespace) -> int:
-    """``jaxauv montecarlo``: 0 on success, 2 (one line on stderr) on a user's mistake."""
+    """``jaxauv montecarlo``: 0 on success, 2 (one line on stderr) on a user's mistake.
+
+    Sets ``jax_enable_x64`` for the run (off with ``--float32``) and puts it back after."""
+    x64 = jax.config.jax_enable_x64
     try:
+        jax.config.update("jax_enable_x64", not args.float32)  # SPEC: float64 by default
         return _run(args)
     except _UsageError as err:
         print(f"jaxauv {COMMAND}: error: {_one_line(str(err))}", file=sys.stderr)
         return 2
+    finally:
+        jax.config.update("jax_enable_x64", x64)
 
 
 def _join_processes(args: argparse.Namespace) -> None:
@@ -1029,7 +1042,6 @@ def _join_processes(args: argparse.Namespace) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    jax.config.update("jax_enable_x64", True)  # SPEC: float64 by default
     _join_processes(args)
     leader = jax.process_index() == 0  # the one process that writes
     try:
@@ -1093,6 +1105,7 @@ def _run(args: argparse.Namespace) -> int:
         "n_chunks": first.n_chunks,
         "devices": first.n_devices,
         "processes": jax.process_count(),
+        "dtype": str(np.dtype(jnp.result_type(float))),
         "duration_s": first.duration,
         "settle_threshold_m": threshold,
         "montecarlo_table": "given" if table else "defaults (uncertainty.DEFAULT_TABLE)",
