@@ -4,6 +4,7 @@ Horizons are a few seconds and n is small: each distinct chunk shape is one comp
 two cores), which is what these tests pay for.
 """
 
+import dataclasses
 import json
 import math
 import os
@@ -430,3 +431,34 @@ def test_chunk_size_from_memory_budget(base):
     growth = mc.bytes_per_realisation(longer, spec) - mc.bytes_per_realisation(base, spec)
     assert growth == mc.SEQUENCE_BYTES_FACTOR * 8 * 5 * (longer.n_samples - base.n_samples)
     assert mc.bytes_per_realisation(longer) == mc.bytes_per_realisation(base)
+
+
+@pytest.mark.parametrize(
+    "controller, current, trajectories",
+    [("fuzzy", False, False), ("pid1", True, False), ("pid1", False, "state")],
+)
+def test_memory_estimate_covers_the_compiled_chunk(controller, current, trajectories):
+    """The chunk size is only as honest as ``bytes_per_realisation``: per realisation it must
+    cover what XLA's memory analysis of the compiled chunk program reports (arguments,
+    outputs, temporaries) for the paper's 4,000-sample ellipse, with the fuzzy scheduler's
+    working set, a Gauss-Markov current's sequence, or stored states. Measured: 7.8x, 1.40x
+    and 1.8x that."""
+    base = paper_scenario("ellipse", controller)
+    spec = unc.default_uncertainty(base)
+    if current:
+        spec = dataclasses.replace(
+            spec, current=unc.CurrentUncertainty(jnp.ones(5), jnp.ones(5))
+        )
+    fields = mc._trajectory_fields(trajectories)
+    downsample = -(-base.n_samples // mc.DEFAULT_TRAJECTORY_POINTS) if fields else 1
+    estimate = mc.bytes_per_realisation(base, spec, downsample=downsample, fields=fields)
+
+    size, mesh = 256, mc._mesh(jax.devices()[:1])
+    fixed = mc._replicated((base, spec, jax.random.key_data(jax.random.key(0))), mesh)
+    indices = mc._batch_sharded(np.arange(size, dtype=np.uint32), mesh)
+    threshold = mc._replicated(jnp.asarray(1.0), mesh)
+    program = mc._program("sampled", mesh, downsample, fields)
+    memory = program.lower(*fixed, indices, threshold).compile().memory_analysis()
+    used = memory.argument_size_in_bytes + memory.output_size_in_bytes
+    used += memory.temp_size_in_bytes
+    assert estimate * size >= used, (estimate, used / size)
