@@ -378,6 +378,8 @@ def test_cli_over_two_processes_equals_one(tmp_path):
     study, out, port = _study_file(tmp_path), tmp_path / "two", _free_port()
     args = [str(study), "--n", "7", "--chunk-size", "3", "--duration", "2"]
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}  # one device a process
+    # The coordinator binds the loopback address only (JAX's default, [::], needs IPv6).
+    env["JAX_COORDINATOR_BIND_ADDRESS"] = f"127.0.0.1:{port}"
     procs = [
         subprocess.Popen(
             [sys.executable, "-m", "jaxauv.monte_carlo", *args, "--out", str(out),
