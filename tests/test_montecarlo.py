@@ -27,6 +27,7 @@ from jaxauv.scenario import build_scenario, paper_config, paper_scenario, stack
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "experiments" / "scenarios"
+STUDIES = ROOT / "experiments" / "studies"
 FIELDS = ("mse", "mae", "max_error", "settling_time", "control_effort")
 
 
@@ -368,6 +369,37 @@ def test_cli_writes_outputs_and_refuses_bad_files(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "montecarlo.n is -3" in err, err
     assert mc.main([str(tmp_path / "missing.toml"), "--out", str(tmp_path / "x")]) == 2
+
+
+STUDY_RUNS = {
+    "PID 1": "pid1",
+    "PID 2": "pid2",
+    "Backstepping 1": "bs1",
+    "Backstepping 2": "bs2",
+    "Fuzzy PID": "fuzzy",
+}
+
+
+def _same_tree(a, b) -> bool:
+    leaves_a, tree_a = jax.tree_util.tree_flatten(a)
+    leaves_b, tree_b = jax.tree_util.tree_flatten(b)
+    return tree_a == tree_b and all(
+        np.array_equal(x, y) for x, y in zip(leaves_a, leaves_b, strict=True)
+    )
+
+
+@pytest.mark.parametrize("example", ["tanh", "ellipse"])
+def test_robustness_studies_are_the_paper_runs_under_the_default_study(example):
+    """``experiments/studies/*_robustness.toml``: each compared controller is the paper's run of
+    it (``paper_scenario``, to the bit), and the written-out table is the default study."""
+    runs, table = mc.load_study(STUDIES / f"{example}_robustness.toml")
+    assert [label for label, _ in runs] == list(STUDY_RUNS)
+    assert (table["n"], table["seed"]) == (1024, 0)
+    for label, scenario in runs:
+        paper = paper_scenario(example, STUDY_RUNS[label])
+        assert _same_tree(dataclasses.replace(scenario, name=paper.name), paper), label
+        spec = unc.spec_from_table(table, scenario)
+        assert _same_tree(spec, unc.default_uncertainty(paper)), label
 
 
 def test_cli_over_two_processes_equals_one(tmp_path):
