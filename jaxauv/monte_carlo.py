@@ -522,6 +522,20 @@ def _checked_chunk(chunk_size, n, n_devices, estimate, memory_budget_bytes):
     return _round_up(int(chunk_size), n_devices)
 
 
+def _sampled_chunk_args(scenario, spec, key, settle_threshold, size: int, mesh: Mesh):
+    """``chunk_args(c)``: the arguments of the ``"sampled"`` program for chunk c, realisations
+    c * size ... (c + 1) * size - 1; what every chunk shares is put on the devices once."""
+    key_data = jax.random.key_data(unc.as_key(key))
+    fixed = _replicated((scenario, spec, key_data), mesh)
+    threshold = _replicated(jnp.asarray(settle_threshold, dtype=jnp.result_type(float)), mesh)
+
+    def chunk_args(c: int):
+        indices = np.arange(c * size, (c + 1) * size, dtype=np.uint32)
+        return (*fixed, _batch_sharded(indices, mesh), threshold)
+
+    return chunk_args
+
+
 def montecarlo(
     scenario: Scenario,
     n: int,
@@ -575,14 +589,7 @@ def montecarlo(
         lambda: bytes_per_realisation(scenario, spec, downsample=downsample, fields=fields),
         memory_budget_bytes,
     )
-    key_data = jax.random.key_data(unc.as_key(key))
-    fixed = _replicated((scenario, spec, key_data), mesh)
-    threshold = _replicated(jnp.asarray(settle_threshold, dtype=jnp.result_type(float)), mesh)
-
-    def chunk_args(c: int):
-        indices = np.arange(c * size, (c + 1) * size, dtype=np.uint32)
-        return (*fixed, _batch_sharded(indices, mesh), threshold)
-
+    chunk_args = _sampled_chunk_args(scenario, spec, key, settle_threshold, size, mesh)
     program = _program("sampled", mesh, downsample, fields)
     host, info = _execute(n, size, chunk_args, program, mesh, progress)
     return _result(host, info, scenario, float(settle_threshold), downsample, size)

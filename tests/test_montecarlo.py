@@ -488,11 +488,9 @@ def test_memory_estimate_covers_the_compiled_chunk(controller, current, trajecto
     estimate = mc.bytes_per_realisation(base, spec, downsample=downsample, fields=fields)
 
     size, mesh = 256, mc._mesh(jax.devices()[:1])
-    fixed = mc._replicated((base, spec, jax.random.key_data(jax.random.key(0))), mesh)
-    indices = mc._batch_sharded(np.arange(size, dtype=np.uint32), mesh)
-    threshold = mc._replicated(jnp.asarray(1.0), mesh)
+    chunk_args = mc._sampled_chunk_args(base, spec, 0, 1.0, size, mesh)
     program = mc._program("sampled", mesh, downsample, fields)
-    memory = program.lower(*fixed, indices, threshold).compile().memory_analysis()
+    memory = program.lower(*chunk_args(0)).compile().memory_analysis()
     used = memory.argument_size_in_bytes + memory.output_size_in_bytes
     used += memory.temp_size_in_bytes
     assert estimate * size >= used, (estimate, used / size)
