@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import tree_allclose
 
 from jaxauv import monte_carlo as mc
 from jaxauv import uncertainty as unc
@@ -380,14 +381,6 @@ STUDY_RUNS = {
 }
 
 
-def _same_tree(a, b) -> bool:
-    leaves_a, tree_a = jax.tree_util.tree_flatten(a)
-    leaves_b, tree_b = jax.tree_util.tree_flatten(b)
-    return tree_a == tree_b and all(
-        np.array_equal(x, y) for x, y in zip(leaves_a, leaves_b, strict=True)
-    )
-
-
 @pytest.mark.parametrize("example", ["tanh", "ellipse"])
 def test_robustness_studies_are_the_paper_runs_under_the_default_study(example):
     """``experiments/studies/*_robustness.toml``: each compared controller is the paper's run of
@@ -397,9 +390,10 @@ def test_robustness_studies_are_the_paper_runs_under_the_default_study(example):
     assert (table["n"], table["seed"]) == (1024, 0)
     for label, scenario in runs:
         paper = paper_scenario(example, STUDY_RUNS[label])
-        assert _same_tree(dataclasses.replace(scenario, name=paper.name), paper), label
+        same = dataclasses.replace(scenario, name=paper.name)
+        assert tree_allclose(same, paper, rtol=0.0), label  # to the bit
         spec = unc.spec_from_table(table, scenario)
-        assert _same_tree(spec, unc.default_uncertainty(paper)), label
+        assert tree_allclose(spec, unc.default_uncertainty(paper), rtol=0.0), label
 
 
 def test_cli_over_two_processes_equals_one(tmp_path):
