@@ -155,9 +155,8 @@ class EllipseFuzzyPID:
         )
 
     def disturbance(self, t: float) -> np.ndarray:
-        on = self.window[0] <= t <= self.window[1]
-        if not on:
-            return self.dist_force * 0.0
+        if not self.window[0] <= t <= self.window[1]:
+            return np.zeros_like(self.dist_force)
         return self.dist_force * (1.0 + self.dist_a * math.sin(self.dist_omega * t))
 
     # -- fuzzy scheduler (SPEC §5) -----------------------------------------------------
