@@ -3,6 +3,7 @@
 
     python experiments/benchmark.py            # the full run (about 10 minutes on 2 cores)
     python experiments/benchmark.py --quick    # a smoke run with tiny sizes (benchmark-quick.json)
+    python experiments/benchmark.py --accelerator   # on a GPU: B up to 65,536 (benchmark-gpu.json)
 
 Measured on this machine, with compile time excluded (a warm-up call first; each timed call
 ended by ``block_until_ready``). The throughput and gradient timings are the best of 5 passes
@@ -21,6 +22,13 @@ costs each one pass, not all of one); the others are the best of 2 calls:
   a gradient with and without checkpointing (a fresh subprocess each).
 
 Every timing is stored with ``os.getloadavg()`` before and after it: the 2 cores are shared.
+
+``--accelerator`` runs the same parts on JAX's default device (a GPU) at the sizes an
+accelerator wants (B up to 65,536; on the 2-core CPU these sizes take 13 minutes), with the NumPy
+baseline on the host at the target batch for the ratio, without the host-devices split (a
+CPU's), and with the gradient memory read from the device's allocator; ``--parts`` runs
+some parts only, into the file ``--out`` names (never over a whole run's). The device's name
+is in the file's ``machine``.
 """
 
 from __future__ import annotations
@@ -34,11 +42,18 @@ import resource
 import subprocess
 import sys
 import time
+import traceback
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results" / "benchmark.json"
 QUICK_RESULTS = HERE / "results" / "benchmark-quick.json"  # untracked: a smoke run's output
+ACCELERATOR_RESULTS = HERE / "results" / "benchmark-gpu.json"
+PARTS = ("throughput", "sharded", "montecarlo", "numpy", "fuzzy", "compile", "gradient", "memory")
+# On a GPU, JAX would otherwise take 75 % of the device's memory when it starts: the float32
+# and memory subprocesses need theirs while this process lives, and the memory part reads the
+# allocator's peak, which preallocation would make the pool's size. Read when JAX starts.
+os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 MODES = ("exact", "centroid")
 # The gradient is also timed through the smooth centre-of-sets scheduler, the one meant for it.
 GRADIENT_MODES = (*MODES, "centre_of_sets")
@@ -69,6 +84,7 @@ def machine_info() -> dict:
         "python": platform.python_version(),
         "jax": jax.__version__,
         "devices": [str(d) for d in jax.devices()],
+        "device_kind": jax.devices()[0].device_kind,  # the card's name on a GPU
     }
 
 
@@ -292,31 +308,39 @@ def part_fuzzy(n_jax, n_skfuzzy, repeats) -> list[dict]:
     rng = np.random.default_rng(1)
     e = rng.uniform(-0.3, 0.3, n_jax)
     ec = rng.uniform(-1.5, 1.5, n_jax)
-    sim = skfuzzy_controller()
-    before = os.getloadavg()
-    start = time.perf_counter()
-    sk = []
-    for k in range(n_skfuzzy):
-        sim.input["e"], sim.input["ec"] = e[k], ec[k]
-        sim.compute()
-        sk.append([sim.output["dkp"], sim.output["dki"], sim.output["dkd"]])
-    sk_rate = n_skfuzzy / (time.perf_counter() - start)
-    sk_load = {"load_before": before, "load_after": os.getloadavg()}
+    try:
+        sim = skfuzzy_controller()
+    except ImportError:  # no scikit-fuzzy (an accelerator's image): JAX's side alone
+        sim, sk, sk_rate, sk_load = None, None, None, None
+        print("  scikit-fuzzy is not installed: its side of the comparison is left out")
+    if sim is not None:
+        before = os.getloadavg()
+        start = time.perf_counter()
+        sk = []
+        for k in range(n_skfuzzy):
+            sim.input["e"], sim.input["ec"] = e[k], ec[k]
+            sim.compute()
+            sk.append([sim.output["dkp"], sim.output["dki"], sim.output["dkd"]])
+        sk_rate = n_skfuzzy / (time.perf_counter() - start)
+        sk_load = {"load_before": before, "load_after": os.getloadavg()}
     rows = []
     for mode in MODES:
         system = fuzzy.paper_system(defuzz=mode)
         infer = jax.jit(fuzzy.infer)
         t, load = best_time(infer, system, jnp.asarray(e), jnp.asarray(ec), repeats=repeats)
-        ours = np.asarray(infer(system, jnp.asarray(e[:n_skfuzzy]), jnp.asarray(ec[:n_skfuzzy])))
-        rows.append(
-            {"defuzz": mode, "points": n_jax, "points_per_s": n_jax / t, **load,
-             "skfuzzy_points": n_skfuzzy, "skfuzzy_points_per_s": sk_rate, "skfuzzy_load": sk_load,
-             "ratio": n_jax / t / sk_rate,
-             # skfuzzy's centroid integrates the sampled set piecewise linearly: close to ours.
-             "max_abs_difference_to_skfuzzy": float(np.max(np.abs(ours - np.array(sk))))}
-        )
-        print(f"  fuzzy {mode:8s}: jax {n_jax / t:12,.0f} points/s, skfuzzy {sk_rate:8,.0f}",
-              flush=True)
+        row = {"defuzz": mode, "points": n_jax, "points_per_s": n_jax / t, **load,
+               "skfuzzy_points": n_skfuzzy, "skfuzzy_points_per_s": sk_rate,
+               "skfuzzy_load": sk_load, "ratio": None, "max_abs_difference_to_skfuzzy": None}
+        if sk is not None:
+            ours = np.asarray(
+                infer(system, jnp.asarray(e[:n_skfuzzy]), jnp.asarray(ec[:n_skfuzzy]))
+            )
+            # skfuzzy's centroid integrates the sampled set piecewise linearly: close to ours.
+            row.update(ratio=n_jax / t / sk_rate,
+                       max_abs_difference_to_skfuzzy=float(np.max(np.abs(ours - np.array(sk)))))
+        rows.append(row)
+        sk_text = f", skfuzzy {sk_rate:8,.0f}" if sk is not None else ""
+        print(f"  fuzzy {mode:8s}: jax {n_jax / t:12,.0f} points/s{sk_text}", flush=True)
     return rows
 
 
@@ -420,8 +444,18 @@ def peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
+def device_peak_mib() -> float | None:
+    """The peak of JAX's allocator on the default device [MiB] (a GPU's: the gradient lives
+    there, not in this process's RSS); None on a CPU, which keeps no such count."""
+    import jax
+
+    stats = jax.devices()[0].memory_stats()
+    return stats["peak_bytes_in_use"] / 2**20 if stats and "peak_bytes_in_use" in stats else None
+
+
 def part_memory(batch, steps, checkpoint: bool, mode: str) -> dict:
-    """One gradient in this (fresh) process: peak RSS and XLA's own memory estimate."""
+    """One gradient in this (fresh) process: peak RSS, the device allocator's peak where it
+    has one, and XLA's own memory estimate."""
     import jax
 
     start_rss = peak_rss_mib()
@@ -443,6 +477,7 @@ def part_memory(batch, steps, checkpoint: bool, mode: str) -> dict:
         "defuzz": mode, "batch": batch, "steps": steps, "checkpoint": checkpoint,
         "executed": execute,
         "peak_rss_mib": peak_rss_mib(), "rss_before_mib": start_rss,
+        "device_peak_mib": device_peak_mib(),
         "rss_after_compile_mib": compiled_rss,
         "xla_temp_mib": getattr(analysis, "temp_size_in_bytes", 0) / 2**20,
         "xla_argument_mib": getattr(analysis, "argument_size_in_bytes", 0) / 2**20,
@@ -459,9 +494,12 @@ def _subprocess(args: list[str], host_devices: int | None = None) -> object:
         flag = f"--xla_force_host_platform_device_count={host_devices}"
         env["XLA_FLAGS"] = f"{env.get('XLA_FLAGS', '')} {flag}".strip()
     out = subprocess.run(
-        [sys.executable, __file__, *args], check=True, capture_output=True, text=True, env=env
+        [sys.executable, __file__, *args], capture_output=True, text=True, env=env
     )
-    sys.stderr.write(out.stderr[-2000:] if out.returncode else "")
+    if out.returncode:  # the child's own error, where its part's record can show it
+        raise RuntimeError(
+            f"{' '.join(args)} exited {out.returncode}:\n{out.stderr[-4000:]}"
+        )
     for line in out.stdout.splitlines():
         if not line.startswith("RESULT "):
             print(line, flush=True)
@@ -469,13 +507,23 @@ def _subprocess(args: list[str], host_devices: int | None = None) -> object:
     return json.loads(result[7:])
 
 
-def _sizes(quick: bool) -> dict:
+def _sizes(quick: bool, accelerator: bool = False) -> dict:
     if quick:
-        return {"batches": [1, 64], "steps": 20, "numpy_steps": 3, "repeats": 1, "passes": 2,
-                "fuzzy_points": 4096, "skfuzzy_points": 20, "horizons": [50, 100],
-                "grad_cases": [(m, 8, 20) for m in GRADIENT_MODES], "sharded_batches": [64],
-                "mem_batch": 8, "mem_steps": 40, "mc_n": 64}
-    return {"batches": [1, 64, 1024, 4096, 16384], "steps": 200, "numpy_steps": 20,
+        return {"batches": [1, 64], "steps": 20, "numpy_batches": [1, 64], "numpy_steps": 3,
+                "repeats": 1, "passes": 2, "fuzzy_points": 4096, "skfuzzy_points": 20,
+                "horizons": [50, 100], "grad_cases": [(m, 8, 20) for m in GRADIENT_MODES],
+                "sharded_batches": [64], "mem_batch": 8, "mem_steps": 40, "mc_n": 64}
+    if accelerator:
+        # B = 1 says nothing of a GPU; the NumPy baseline (on the host) at the target batch.
+        return {"batches": [64, 1024, 4096, 16384, 65536], "steps": 200,
+                "numpy_batches": [4096], "numpy_steps": 20, "repeats": 2, "passes": 3,
+                "fuzzy_points": 2**20, "skfuzzy_points": 100, "horizons": [1000, 10000],
+                # The targets' batch, and a larger one (XLA's temporaries for a gradient come to
+                # about 1.7 kB per realisation and sample: 2.8 GB here).
+                "grad_cases": [(m, 4096, 100) for m in GRADIENT_MODES] + [("exact", 16384, 100)],
+                "sharded_batches": [], "mem_batch": 256, "mem_steps": 4000, "mc_n": 65536}
+    return {"batches": [1, 64, 1024, 4096, 16384], "steps": 200,
+            "numpy_batches": [1, 64, 1024, 4096, 16384], "numpy_steps": 20,
             "repeats": 2, "passes": 5, "fuzzy_points": 65536, "skfuzzy_points": 100,
             "horizons": [1000, 10000], "sharded_batches": [4096, 16384],
             # The targets' batch (4096) too, at a horizon whose residuals fit in memory.
@@ -485,15 +533,22 @@ def _sizes(quick: bool) -> dict:
 
 
 def table(results: dict) -> str:
-    lines = ["closed loop, realisation-steps/s (ellipse fuzzy PID)",
+    device = results.get("machine", {}).get("device_kind", "")
+    lines = [f"closed loop, realisation-steps/s (ellipse fuzzy PID), device {device}",
              f"{'dtype':8s} {'defuzz':9s} {'B':>6s} {'jax':>12s} {'numpy':>10s} {'ratio':>7s}"]
-    numpy_rate = {(r["defuzz"], r["batch"]): r["realisation_steps_per_s"] for r in results["numpy"]}
-    for r in results["throughput"]:
+    numpy_rate = {(r["defuzz"], r["batch"]): r["realisation_steps_per_s"]
+                  for r in results.get("numpy", [])}
+    for r in results.get("throughput", []):
         np_rate = numpy_rate.get((r["defuzz"], r["batch"])) if r["dtype"] == "float64" else None
         ratio = f"{r['realisation_steps_per_s'] / np_rate:7.0f}" if np_rate else ""
         np_col = f"{np_rate:10,.0f}" if np_rate else ""
         lines.append(f"{r['dtype']:8s} {r['defuzz']:9s} {r['batch']:6d} "
                      f"{r['realisation_steps_per_s']:12,.0f} {np_col:>10s} {ratio}")
+    timed = {(r["defuzz"], r["batch"]) for r in results.get("throughput", [])}
+    for r in results.get("numpy", []):  # those without a JAX row beside them (--parts)
+        if (r["defuzz"], r["batch"]) not in timed:
+            lines.append(f"numpy    {r['defuzz']:9s} {r['batch']:6d} {'':>12s} "
+                         f"{r['realisation_steps_per_s']:10,.0f}")
     for r in results.get("sharded", []):
         lines.append(f"{r['dtype']:8s} {r['defuzz']:9s} {r['batch']:6d} "
                      f"{r['realisation_steps_per_s']:12,.0f}   sharded over {r['devices']} "
@@ -501,35 +556,53 @@ def table(results: dict) -> str:
     for r in results.get("montecarlo", []):
         lines.append(f"jaxauv.montecarlo {r['defuzz']:9s} n={r['n']}: "
                      f"{r['realisation_steps_per_s']:12,.0f} rs/s ({r['failures']} failed)")
-    lines.append("fuzzy scheduler alone, points/s")
-    for r in results["fuzzy"]:
-        lines.append(f"  {r['defuzz']:9s} jax {r['points_per_s']:12,.0f}  skfuzzy "
-                     f"{r['skfuzzy_points_per_s']:8,.0f}  ratio {r['ratio']:,.0f}")
-    lines.append("compile time [s]")
-    for r in results["compile"]:
+    lines += ["fuzzy scheduler alone, points/s"] if "fuzzy" in results else []
+    for r in results.get("fuzzy", []):
+        sk = (f"  skfuzzy {r['skfuzzy_points_per_s']:8,.0f}  ratio {r['ratio']:,.0f}"
+              if r["ratio"] is not None else "  (no scikit-fuzzy)")
+        lines.append(f"  {r['defuzz']:9s} jax {r['points_per_s']:12,.0f}{sk}")
+    lines += ["compile time [s]"] if "compile" in results else []
+    for r in results.get("compile", []):
         lines.append(f"  {r['defuzz']:9s} {r['steps']:6d} steps: {r['compile_seconds']:.2f}")
-    lines.append("value_and_grad / forward")
-    for r in results["gradient"]:
+    lines += ["value_and_grad / forward"] if "gradient" in results else []
+    for r in results.get("gradient", []):
         lines.append(f"  {r['defuzz']:14s} B={r['batch']} {r['steps']} steps: {r['ratio']:.2f}")
-    lines.append("gradient peak memory")
-    for r in results["memory"]:
+    lines += ["gradient peak memory"] if "memory" in results else []
+    for r in results.get("memory", []):
         rss = f"RSS {r['peak_rss_mib']:.0f} MiB" if r["executed"] else "not run (estimate too big)"
+        if r["executed"] and r.get("device_peak_mib") is not None:
+            rss += f", device peak {r['device_peak_mib']:.0f} MiB"
         lines.append(f"  checkpoint={r['checkpoint']!s:5s} B={r['batch']} {r['steps']} steps: "
                      f"{rss}, XLA temp {r['xla_temp_mib']:.0f} MiB")
+    lines += [f"{part} failed: {error.splitlines()[-1]}"
+              for part, error in results.get("errors", {}).items()]
     return "\n".join(lines)
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="tiny sizes: a smoke run")
+    p.add_argument("--accelerator", action="store_true",
+                   help="on JAX's default device (a GPU) at its sizes, B up to 65,536")
+    p.add_argument("--parts", default=None,
+                   help=f"comma-separated, of {', '.join(PARTS)}; default all (on an "
+                   "accelerator all but sharded, the split over host devices)")
     p.add_argument("--out", type=Path, default=None,
-                   help=f"default {RESULTS.name}, or {QUICK_RESULTS.name} with --quick")
+                   help=f"default {RESULTS.name}; {QUICK_RESULTS.name} with --quick; "
+                   f"{ACCELERATOR_RESULTS.name} with --accelerator")
     p.add_argument("--part", help=argparse.SUPPRESS)  # internal: run one part in this process
     p.add_argument("--x64", type=int, default=1, help=argparse.SUPPRESS)
     p.add_argument("--checkpoint", type=int, default=0, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     _x64(bool(args.x64))
-    z = _sizes(args.quick)
+    z = _sizes(args.quick, args.accelerator)
+    default_parts = [q for q in PARTS if not (args.accelerator and q == "sharded")]
+    parts = args.parts.split(",") if args.parts else default_parts
+    unknown = sorted(set(parts) - set(PARTS))
+    if unknown:
+        p.error(f"unknown part(s) {', '.join(unknown)}; the parts are {', '.join(PARTS)}")
+    if args.parts and args.out is None and args.part is None:
+        p.error("--parts makes a partial run: name its file with --out")
 
     if args.part == "throughput":
         print("RESULT " + json.dumps(part_throughput(z["batches"], z["steps"], z["passes"])))
@@ -542,38 +615,50 @@ def main(argv=None) -> int:
         print("RESULT " + json.dumps(result))
         return 0
 
-    quick = ["--quick"] if args.quick else []
-    results = {"machine": machine_info(), "load_start": os.getloadavg(), "sizes": z}
-    print("float64 throughput", flush=True)
-    results["throughput"] = part_throughput(z["batches"], z["steps"], z["passes"])
-    print("float32 throughput (subprocess, x64 off)", flush=True)
-    results["throughput"] += _subprocess(["--part", "throughput", "--x64", "0", *quick])
-    print("float64 throughput sharded over the cores as host devices (subprocess)", flush=True)
-    results["sharded"] = _subprocess(["--part", "sharded", *quick], host_devices=os.cpu_count())
-    print("jaxauv.montecarlo", flush=True)
-    results["montecarlo"] = part_montecarlo(z["mc_n"], z["steps"])
-    print("NumPy baseline", flush=True)
-    results["numpy"] = part_numpy(z["batches"], z["numpy_steps"], max(1, z["repeats"] - 1))
-    print("fuzzy scheduler", flush=True)
-    results["fuzzy"] = part_fuzzy(z["fuzzy_points"], z["skfuzzy_points"], z["repeats"])
-    print("compile time", flush=True)
-    results["compile"] = part_compile(z["horizons"], 64)
-    print("value_and_grad", flush=True)
-    results["gradient"] = part_gradient(z["grad_cases"], z["passes"])
-    print("gradient memory (subprocesses)", flush=True)
-    results["memory"] = [
-        _subprocess(["--part", "memory", "--checkpoint", str(c), *quick]) for c in (0, 1)
-    ]
+    sizes = [*(["--quick"] if args.quick else []), *(["--accelerator"] if args.accelerator else [])]
+    runs = {
+        "throughput": ("float64 throughput, then float32 (a subprocess, x64 off)", lambda: (
+            part_throughput(z["batches"], z["steps"], z["passes"])
+            + _subprocess(["--part", "throughput", "--x64", "0", *sizes])
+        )),
+        "sharded": ("float64 throughput sharded over the cores as host devices (subprocess)",
+                    lambda: _subprocess(["--part", "sharded", *sizes],
+                                        host_devices=os.cpu_count())),
+        "montecarlo": ("jaxauv.montecarlo", lambda: part_montecarlo(z["mc_n"], z["steps"])),
+        "numpy": ("NumPy baseline", lambda: part_numpy(
+            z["numpy_batches"], z["numpy_steps"], max(1, z["repeats"] - 1)
+        )),
+        "fuzzy": ("fuzzy scheduler", lambda: part_fuzzy(
+            z["fuzzy_points"], z["skfuzzy_points"], z["repeats"]
+        )),
+        "compile": ("compile time", lambda: part_compile(z["horizons"], 64)),
+        "gradient": ("value_and_grad", lambda: part_gradient(z["grad_cases"], z["passes"])),
+        "memory": ("gradient memory (subprocesses)", lambda: [
+            _subprocess(["--part", "memory", "--checkpoint", str(c), *sizes]) for c in (0, 1)
+        ]),
+    }
+    results = {"machine": machine_info(), "load_start": os.getloadavg(), "sizes": z,
+               "parts": parts, "errors": {}}
+    for part in parts:
+        title, run = runs[part]
+        print(title, flush=True)
+        try:
+            results[part] = run()
+        except Exception:  # recorded, and the run exits 1 at the end
+            # One part's failure (say, memory on a small device) leaves the others' figures.
+            results["errors"][part] = traceback.format_exc()
+            print(results["errors"][part], file=sys.stderr, flush=True)
     results["load_end"] = os.getloadavg()
     text = table(results)
     print(text)
     results["table"] = text
     if args.out is None:  # a smoke run never overwrites the committed full run
-        args.out = QUICK_RESULTS if args.quick else RESULTS
+        args.out = (QUICK_RESULTS if args.quick
+                    else ACCELERATOR_RESULTS if args.accelerator else RESULTS)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=1) + "\n")
     print(f"wrote {args.out}")
-    return 0
+    return 1 if results["errors"] else 0
 
 
 if __name__ == "__main__":
