@@ -1195,6 +1195,21 @@ def _error_table_md(table: dict, number: int) -> list[str]:
     return lines
 
 
+def _sweep_md(first: str, values, columns: list[tuple[str, list[dict]]]) -> list[str]:
+    """A sweep's table: a row per swept value, a column per (title, runs over the values),
+    each cell "MSE / MAE" or the time the run diverged."""
+    lines = ["| " + " | ".join([first, *(title for title, _ in columns)]) + " |",
+             "|---|" + "---|" * len(columns)]
+    for i, value in enumerate(values):
+        cells = [
+            f"diverged at {r['diverged_at_s']:.1f} s" if r["diverged"]
+            else f"{r['mse']:.3f} / {r['mae']:.3f}"
+            for r in (runs[i] for _, runs in columns)
+        ]
+        lines.append(f"| {value:g} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def _held_for(claim: dict) -> str:
     """The suffix naming the measures that a claim not held overall does hold for, if any."""
     held = [FLUCTUATION_MEASURES[m][0] for m, v in claim["per_measure"].items() if v["held"]]
@@ -1561,23 +1576,9 @@ def write_report(tables: dict, out: pathlib.Path) -> pathlib.Path:
         "larger derivative gains, all else at SPEC's defaults. MSE [m²] / MAE [m]:",
         "",
     ]
-    header = (
-        "| kd0 | "
-        + " | ".join(f"{ex}, {KD_SWEEPS[s]}" for ex in EXAMPLES for s in KD_SWEEPS)
-        + " |"
-    )
-    L += [header, "|---|" + "---|" * (len(EXAMPLES) * len(KD_SWEEPS))]
-    for i, kd in enumerate(p2["kd_grid"]):
-        cells = []
-        for ex in EXAMPLES:
-            for s in KD_SWEEPS:
-                r = p2["sweeps"][ex][s][i]
-                cells.append(
-                    f"diverged at {r['diverged_at_s']:.1f} s"
-                    if r["diverged"]
-                    else f"{r['mse']:.3f} / {r['mae']:.3f}"
-                )
-        L.append(f"| {kd:g} | " + " | ".join(cells) + " |")
+    L += _sweep_md("kd0", p2["kd_grid"], [
+        (f"{ex}, {KD_SWEEPS[s]}", p2["sweeps"][ex][s]) for ex in EXAMPLES for s in KD_SWEEPS
+    ])
     L.append("")
     for ex in EXAMPLES:
         sm = p2["smallest_converging_kd0"][ex]
@@ -1668,23 +1669,9 @@ def write_report(tables: dict, out: pathlib.Path) -> pathlib.Path:
         "",
     ]
     me = sens["model_error"]
-    header = (
-        "| factor | "
-        + " | ".join(f"{ex}: {LABELS[c]}" for ex in EXAMPLES for c in SWEPT_CONTROLLERS)
-        + " |"
-    )
-    L += [header, "|---|" + "---|" * (len(EXAMPLES) * len(SWEPT_CONTROLLERS))]
-    for i, f in enumerate(me["factors"]):
-        cells = []
-        for ex in EXAMPLES:
-            for c in SWEPT_CONTROLLERS:
-                r = me[ex][c][i]
-                cells.append(
-                    f"diverged at {r['diverged_at_s']:.1f} s"
-                    if r["diverged"]
-                    else f"{r['mse']:.3f} / {r['mae']:.3f}"
-                )
-        L.append(f"| {f:g} | " + " | ".join(cells) + " |")
+    L += _sweep_md("factor", me["factors"], [
+        (f"{ex}: {LABELS[c]}", me[ex][c]) for ex in EXAMPLES for c in SWEPT_CONTROLLERS
+    ])
     L.append("")
     for ex in EXAMPLES:
         parts = []
