@@ -604,21 +604,22 @@ def main(argv=None) -> int:
     if args.parts and args.out is None and args.part is None:
         p.error("--parts makes a partial run: name its file with --out")
 
-    if args.part == "throughput":
-        print("RESULT " + json.dumps(part_throughput(z["batches"], z["steps"], z["passes"])))
-        return 0
-    if args.part == "sharded":
-        print("RESULT " + json.dumps(part_sharded(z["sharded_batches"], z["steps"], z["passes"])))
-        return 0
-    if args.part == "memory":
-        result = part_memory(z["mem_batch"], z["mem_steps"], bool(args.checkpoint), "exact")
-        print("RESULT " + json.dumps(result))
+    # The parts that also run as a subprocess of the full run (``--part``, internal).
+    in_process = {
+        "throughput": lambda: part_throughput(z["batches"], z["steps"], z["passes"]),
+        "sharded": lambda: part_sharded(z["sharded_batches"], z["steps"], z["passes"]),
+        "memory": lambda: part_memory(
+            z["mem_batch"], z["mem_steps"], bool(args.checkpoint), "exact"
+        ),
+    }
+    if args.part in in_process:
+        print("RESULT " + json.dumps(in_process[args.part]()))
         return 0
 
     sizes = [*(["--quick"] if args.quick else []), *(["--accelerator"] if args.accelerator else [])]
     runs = {
         "throughput": ("float64 throughput, then float32 (a subprocess, x64 off)", lambda: (
-            part_throughput(z["batches"], z["steps"], z["passes"])
+            in_process["throughput"]()
             + _subprocess(["--part", "throughput", "--x64", "0", *sizes])
         )),
         "sharded": ("float64 throughput sharded over the cores as host devices (subprocess)",
