@@ -298,6 +298,25 @@ def skfuzzy_controller():
     return ctrl.ControlSystemSimulation(ctrl.ControlSystem(rules))
 
 
+def _skfuzzy_outputs(e, ec, n: int):
+    """scikit-fuzzy's increments for the first n of (e, ec), its points/s and the load around
+    them; ``(None, None, None)`` where scikit-fuzzy is not installed (an accelerator's image)."""
+    try:
+        sim = skfuzzy_controller()
+    except ImportError:
+        print("  scikit-fuzzy is not installed: its side of the comparison is left out")
+        return None, None, None
+    before = os.getloadavg()
+    start = time.perf_counter()
+    outputs = []
+    for k in range(n):
+        sim.input["e"], sim.input["ec"] = e[k], ec[k]
+        sim.compute()
+        outputs.append([sim.output["dkp"], sim.output["dki"], sim.output["dkd"]])
+    rate = n / (time.perf_counter() - start)
+    return outputs, rate, {"load_before": before, "load_after": os.getloadavg()}
+
+
 def part_fuzzy(n_jax, n_skfuzzy, repeats) -> list[dict]:
     import jax
     import jax.numpy as jnp
@@ -308,21 +327,7 @@ def part_fuzzy(n_jax, n_skfuzzy, repeats) -> list[dict]:
     rng = np.random.default_rng(1)
     e = rng.uniform(-0.3, 0.3, n_jax)
     ec = rng.uniform(-1.5, 1.5, n_jax)
-    try:
-        sim = skfuzzy_controller()
-    except ImportError:  # no scikit-fuzzy (an accelerator's image): JAX's side alone
-        sim, sk, sk_rate, sk_load = None, None, None, None
-        print("  scikit-fuzzy is not installed: its side of the comparison is left out")
-    if sim is not None:
-        before = os.getloadavg()
-        start = time.perf_counter()
-        sk = []
-        for k in range(n_skfuzzy):
-            sim.input["e"], sim.input["ec"] = e[k], ec[k]
-            sim.compute()
-            sk.append([sim.output["dkp"], sim.output["dki"], sim.output["dkd"]])
-        sk_rate = n_skfuzzy / (time.perf_counter() - start)
-        sk_load = {"load_before": before, "load_after": os.getloadavg()}
+    sk, sk_rate, sk_load = _skfuzzy_outputs(e, ec, n_skfuzzy)
     rows = []
     for mode in MODES:
         system = fuzzy.paper_system(defuzz=mode)
