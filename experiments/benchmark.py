@@ -368,20 +368,30 @@ def part_compile(horizons, batch) -> list[dict]:
     return rows
 
 
-def gain_loss(scenarios, checkpoint=False):
-    """``(loss, gains)``: the MSE averaged over the batch as a function of the initial gains
-    (kp0, ki0, kd0), through the public ``summarize_batch``, as a user would write it (the
-    traced gains run batched, the leaves equal across the batch are kept once), and the
-    scenarios' own gains to evaluate it at."""
-    import jax.numpy as jnp
-
+def gain_mse(scenarios, checkpoint=False):
+    """Each realisation's MSE (B,) as a function of the initial gains {kp, ki, kd} (B, 3),
+    through the public ``summarize_batch``, as a user would write it (the traced gains run
+    batched, the leaves equal across the batch are kept once)."""
     import jaxauv
 
-    def loss(gains):
+    def mse(gains):
         c = scenarios.controller
         controller = dataclasses.replace(c, gains=dataclasses.replace(c.gains, **gains))
         s = dataclasses.replace(scenarios, controller=controller)
-        return jnp.mean(jaxauv.summarize_batch(s, checkpoint=checkpoint).mse)
+        return jaxauv.summarize_batch(s, checkpoint=checkpoint).mse
+
+    return mse
+
+
+def gain_loss(scenarios, checkpoint=False):
+    """``(loss, gains)``: ``gain_mse`` averaged over the batch, and the scenarios' own gains
+    to evaluate it at."""
+    import jax.numpy as jnp
+
+    mse = gain_mse(scenarios, checkpoint)
+
+    def loss(gains):
+        return jnp.mean(mse(gains))
 
     g = scenarios.controller.gains
     return loss, {"kp": g.kp, "ki": g.ki, "kd": g.kd}

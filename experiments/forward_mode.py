@@ -14,7 +14,6 @@ and gradient::
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 from pathlib import Path
 
@@ -38,15 +37,9 @@ def main(argv=None) -> int:
     jax.config.update("jax_enable_x64", True)  # before any array is made
     import benchmark as bm
 
-    import jaxauv
-
     scenarios = bm.ellipse_batch(args.defuzz, args.batch, args.steps, controller=args.controller)
     loss, gains = bm.gain_loss(scenarios)
-
-    def per_realisation_mse(gains):
-        c = scenarios.controller
-        controller = dataclasses.replace(c, gains=dataclasses.replace(c.gains, **gains))
-        return jaxauv.summarize_batch(dataclasses.replace(scenarios, controller=controller)).mse
+    per_realisation_mse = bm.gain_mse(scenarios)
 
     def forward_mode(gains):
         one, unravel = jax.flatten_util.ravel_pytree({k: v[0] for k, v in gains.items()})
