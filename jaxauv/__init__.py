@@ -41,6 +41,8 @@ from jaxauv.scenario_file import load_config as load_config
 from jaxauv.scenario_file import load_scenario as load_scenario
 from jaxauv.scenario_file import save_scenario as save_scenario
 from jaxauv.scenario_file import validate as validate_config  # noqa: F401 (re-exported, renamed)
+from jaxauv.shipped import shipped_descriptions as shipped_descriptions
+from jaxauv.shipped import shipped_names as shipped_names
 from jaxauv.uncertainty import CurrentUncertainty as CurrentUncertainty
 from jaxauv.uncertainty import InitialStateUncertainty as InitialStateUncertainty
 from jaxauv.uncertainty import ModelErrorUncertainty as ModelErrorUncertainty

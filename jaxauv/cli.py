@@ -1,6 +1,7 @@
-"""The ``jaxauv`` command line: ``jaxauv simulate SCENARIO.toml --out DIR`` and plugged-in commands.
+"""The ``jaxauv`` command line: ``jaxauv simulate SCENARIO --out DIR`` and plugged-in commands.
 
-``jaxauv simulate`` runs one scenario file (SPEC §9) and writes, into ``DIR``:
+``jaxauv simulate`` runs one scenario file (SPEC §9), or a shipped scenario given by name
+(``jaxauv scenarios`` lists them), and writes, into ``DIR``:
 
 - ``trajectory.npz``: the ``Trajectory`` fields ``t, state, s, error, tau, gains`` and
   ``status_diverged``, ``status_first_bad``;
@@ -71,6 +72,7 @@ SPEED_NAMES = ("u", "v", "w", "q", "r", "U")
 # Fraction of the (valid part of the) run over which metrics.json averages the speeds: the
 # settled values that SPEC §8 compares with the paper's §4.2.
 SETTLED_FRACTION = 0.1
+SCENARIO_HELP = "scenario file, or the name of a shipped scenario (listed by `jaxauv scenarios`)"
 
 
 class CommandError(Exception):
@@ -101,8 +103,8 @@ def load_config_file(path: str | pathlib.Path, duration: float | None = None) ->
         if duration is not None:
             config["duration"] = duration
             config = validate(config, source=f"{path} with --duration {duration!r}")
-    except FileNotFoundError:
-        raise CommandError(f"scenario file not found: {path}") from None
+    except FileNotFoundError as err:  # the message lists the shipped scenarios
+        raise CommandError(f"scenario file not found: {_one_line(str(err))}") from None
     except ValueError as err:  # tomllib.TOMLDecodeError is a ValueError too
         raise CommandError(_one_line(str(err))) from None
     except OSError as err:
@@ -275,13 +277,34 @@ def _register_simulate(subparsers) -> None:
         description="Run one scenario file (SPEC §9) and write trajectory.npz, metrics.json and "
         f"the figures {', '.join(f + '.png' for f in FIGURES)} into the output directory.",
     )
-    p.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file")
+    p.add_argument("scenario", metavar="SCENARIO", help=SCENARIO_HELP)
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
     p.add_argument(
         "--duration", type=float, metavar="D",
         help="run for D seconds instead of the file's duration",
     )
     p.set_defaults(func=simulate_command)
+
+
+def scenarios_command(args: argparse.Namespace) -> int:
+    """``jaxauv scenarios``: the shipped scenarios, one line each."""
+    from jaxauv.shipped import shipped_descriptions
+
+    described = shipped_descriptions()
+    width = max(map(len, described))
+    for name, description in described.items():
+        print(f"{name:<{width}}  {description}".rstrip())
+    return 0
+
+
+def _register_scenarios(subparsers) -> None:
+    p = subparsers.add_parser(
+        "scenarios",
+        help="list the shipped scenarios, which every command accepts by name",
+        description="List the scenario files shipped with jaxauv. Every command that takes "
+        "a scenario file also takes one of these names, from any directory.",
+    )
+    p.set_defaults(func=scenarios_command)
 
 
 # ----------------------------------------------------------------------------- registry
@@ -317,6 +340,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     _register_simulate(subparsers)
+    _register_scenarios(subparsers)
     for module_name in BUILTIN_COMMAND_MODULES:
         _register_builtin(subparsers, module_name)
     _register_entry_points(subparsers)

@@ -832,7 +832,8 @@ def register(subparsers) -> None:
 
 
 def _add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file (SPEC §9)")
+    p.add_argument("scenario", metavar="SCENARIO", help="scenario file (SPEC §9), or a shipped "
+                   "scenario's name (listed by `jaxauv scenarios`)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.add_argument("--n", type=int, default=None, help="realisations (default: the table's n)")
     p.add_argument("--seed", type=int, default=None, help="PRNG seed (default: the table's)")

@@ -62,6 +62,7 @@ class Scenario:
 # Defaults of SPEC §8/§9. Path-kind parameters have per-kind defaults below.
 DEFAULTS: dict[str, Any] = {
     "name": "scenario",
+    "description": "",  # one line, listed by `jaxauv scenarios`; does not change the run
     "duration": 450.0,
     "control_period": 0.05,
     "substeps": 1,

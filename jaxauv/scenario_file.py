@@ -22,6 +22,8 @@ from typing import Any
 
 import numpy as np
 
+from jaxauv import shipped
+
 try:
     import tomllib
 except ModuleNotFoundError:  # Python 3.10: the same parser, packaged separately.
@@ -274,8 +276,9 @@ def _check_path_keys(checks: _Checks, path: dict) -> None:
 def _check_values(checks: _Checks, c: dict) -> dict:
     """Every value of the merged configuration ``c``; returns it normalised (floats, lists)."""
     out = copy.deepcopy(c)
-    if not isinstance(c["name"], str):
-        checks.fail(f"name is {_show(c['name'])}; expected a string")
+    for key in ("name", "description"):
+        if not isinstance(c[key], str):
+            checks.fail(f"{key} is {_show(c[key])}; expected a string")
 
     duration = out["duration"] = _number(checks, "duration", c["duration"], "> 0")
     period = out["control_period"] = _number(checks, "control_period", c["control_period"], "> 0")
@@ -497,12 +500,15 @@ def _read_toml(path: str | os.PathLike) -> dict:
 def load_config(path: str | os.PathLike) -> dict:
     """The checked configuration of a scenario file, every default filled in.
 
-    A file that gives no ``name`` is named after the file (its stem).
+    ``path`` is a file, or the name of a shipped scenario (``"ellipse_fuzzy"``; see
+    ``jaxauv scenarios``) where no file of that name exists. A file that gives no ``name`` is
+    named after the file (its stem).
 
     Raises:
-        FileNotFoundError: the file does not exist.
+        FileNotFoundError: neither a file nor a shipped scenario (the message lists them).
         ValueError: the file is not TOML, or fails ``validate`` (messages start with the path).
     """
+    path = shipped.resolve(path)
     raw = _read_toml(path)
     if isinstance(raw, dict) and "name" not in raw:
         raw["name"] = pathlib.Path(path).stem
@@ -510,7 +516,8 @@ def load_config(path: str | os.PathLike) -> dict:
 
 
 def load_scenario(path: str | os.PathLike) -> Scenario:
-    """Read, check and build the ``Scenario`` of a scenario file (SPEC §9)."""
+    """Read, check and build the ``Scenario`` of a scenario file (SPEC §9) or of a shipped
+    scenario's name (``load_scenario("ellipse_fuzzy")``)."""
     return build_scenario(load_config(path))
 
 

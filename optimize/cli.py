@@ -43,7 +43,8 @@ def register(subparsers) -> None:
         "objective (mean MSE over training realisations), validating on unseen realisations "
         "every k steps; writes tuned.toml, log.csv, checkpoint.npz, summary.json and figures.",
     )
-    p.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file to tune")
+    p.add_argument("scenario", metavar="SCENARIO", help="scenario file to tune, or a shipped "
+                   "scenario's name (listed by `jaxauv scenarios`)")
     p.add_argument("--targets", default="gains", metavar="LIST",
                    help=f"comma-separated groups ({', '.join(GROUPS)}) or leaves (kp0, "
                    "output_scale, input_centres, delta_y, ...; per channel: kp0.psi); "

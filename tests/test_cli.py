@@ -202,6 +202,34 @@ def test_bad_duration_is_one_line_exit_2(scenario_file, tmp_path, capsys, durati
     assert "duration" in _one_line_error(capsys.readouterr().err)
 
 
+def test_simulate_a_shipped_scenario_by_name_from_any_directory(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)  # outside the repository: no scenario file here
+    assert cli.main(["simulate", "ellipse_pid1", "--out", "run", "--duration", "1"]) == 0
+    m = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert (m["name"], m["n_samples"]) == ("ellipse_pid1", 20)
+    assert "ellipse_pid1: 20 samples" in capsys.readouterr().out
+
+
+def test_unknown_scenario_name_is_one_line_listing_the_shipped(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["simulate", "elipse_fuzzy", "--out", "run"]) == 2
+    line = _one_line_error(capsys.readouterr().err)
+    assert "not found" in line and "elipse_fuzzy" in line
+    assert "shipped scenarios: ellipse_bs1, ellipse_bs2, ellipse_fuzzy," in line
+    assert not (tmp_path / "run").exists()
+
+
+def test_scenarios_lists_every_shipped_scenario_with_its_description(capsys):
+    from jaxauv.shipped import shipped_descriptions
+
+    assert cli.main(["scenarios"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    described = shipped_descriptions()
+    assert len(lines) == len(described) == 10
+    for line, (name, text) in zip(lines, described.items(), strict=True):
+        assert line.startswith(name + " ") and line.endswith(text), line
+
+
 def test_no_command_prints_usage_exit_2(capsys):
     assert cli.main([]) == 2
     assert "simulate" in capsys.readouterr().err

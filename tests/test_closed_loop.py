@@ -12,7 +12,7 @@ import jaxauv
 from jaxauv import closed_loop, metrics
 from jaxauv.scenario import paper_scenario, stack
 
-SCENARIOS = Path(__file__).parents[1] / "experiments" / "scenarios"
+SCENARIOS = Path(__file__).parents[1] / "jaxauv" / "scenarios"
 
 
 @pytest.fixture(scope="module")

@@ -19,7 +19,7 @@ from jaxauv.scenario import build_scenario
 from jaxauv.scenario_file import load_config, validate
 
 ROOT = Path(__file__).resolve().parents[1]
-SCENARIOS = ROOT / "experiments" / "scenarios"
+SCENARIOS = ROOT / "jaxauv" / "scenarios"
 
 # One of each defuzzifier the fuzzy PID can use, and a model-based controller.
 CASES = (("ellipse_fuzzy", "exact"), ("tanh_fuzzy", "centroid"), ("tanh_bs2", None))
@@ -50,7 +50,7 @@ SCRIPT = textwrap.dedent(
         out["runs"].append(
             [float(metrics.mse(tr)), float(metrics.mae(tr)), bool(tr.status.diverged), dtypes]
         )
-    study = "experiments/scenarios/ellipse_pid1.toml"
+    study = "jaxauv/scenarios/ellipse_pid1.toml"
     for flag in (["--float32"], []):
         with tempfile.TemporaryDirectory() as d:
             rc = mc.main([study, "--n", "4", "--duration", "2", "--out", d, "--quiet", *flag])

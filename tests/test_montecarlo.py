@@ -27,7 +27,7 @@ from jaxauv.disturbance import GaussMarkovCurrent
 from jaxauv.scenario import build_scenario, paper_config, paper_scenario, stack
 
 ROOT = Path(__file__).resolve().parents[1]
-SCENARIOS = ROOT / "experiments" / "scenarios"
+SCENARIOS = ROOT / "jaxauv" / "scenarios"
 STUDIES = ROOT / "experiments" / "studies"
 FIELDS = ("mse", "mae", "max_error", "settling_time", "control_effort")
 

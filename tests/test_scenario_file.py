@@ -17,6 +17,7 @@ from conftest import tree_allclose
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from jaxauv import shipped
 from jaxauv.params import NOMINAL_VALUES, PARAM_NAMES
 from jaxauv.scenario import (
     PAPER_CONTROLLERS,
@@ -34,7 +35,7 @@ from jaxauv.scenario_file import (
     validate,
 )
 
-SCENARIOS = pathlib.Path(__file__).resolve().parents[1] / "experiments" / "scenarios"
+SCENARIOS = pathlib.Path(__file__).resolve().parents[1] / "jaxauv" / "scenarios"
 PAPER_RUNS = [(e, c) for e in PAPER_EXAMPLES for c in PAPER_CONTROLLERS]
 
 
@@ -53,7 +54,9 @@ def test_paper_file_holds_paper_config(example, controller):
     loaded = load_config(SCENARIOS / f"{example}_{controller}.toml")
     expected = validate(paper_config(example, controller))
     assert loaded.pop("name") == f"{example}_{controller}"
+    assert loaded.pop("description").startswith(f"Example {1 + PAPER_EXAMPLES.index(example)} ")
     expected.pop("name")
+    expected.pop("description")
     assert loaded == expected  # exact: the files write floats that read back bit for bit
 
 
@@ -473,7 +476,58 @@ def test_missing_file(tmp_path):
     path = tmp_path / "nope.toml"
     with pytest.raises(FileNotFoundError) as info:
         load_scenario(path)
-    assert str(info.value) == f"{path}: no such scenario file"
+    names = ", ".join(f"{e}_{c}" for e in sorted(PAPER_EXAMPLES) for c in sorted(PAPER_CONTROLLERS))
+    assert str(info.value) == (
+        f"{path}: no such scenario file, nor a shipped scenario; shipped scenarios: {names}"
+    )
+
+
+def test_missing_file_with_a_shipped_stem_suggests_the_name(tmp_path):
+    path = tmp_path / "experiments" / "scenarios" / "ellipse_fuzzy.toml"
+    suggestion = "did you mean the shipped scenario 'ellipse_fuzzy'"
+    with pytest.raises(FileNotFoundError, match=suggestion):
+        load_config(path)
+
+
+# --------------------------------------------------------------------------------------------
+# (e) Shipped scenarios: package data, found by name from any directory
+
+
+@pytest.mark.parametrize(("example", "controller"), PAPER_RUNS)
+def test_shipped_name_loads_the_shipped_file_from_any_directory(
+    example, controller, tmp_path, monkeypatch
+):
+    name = f"{example}_{controller}"
+    monkeypatch.chdir(tmp_path)  # no scenario file here
+    assert load_config(name) == load_config(SCENARIOS / f"{name}.toml")
+    assert shipped.shipped_path(name) == SCENARIOS / f"{name}.toml"
+
+
+def test_a_file_takes_precedence_over_a_shipped_name(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    pathlib.Path("ellipse_fuzzy").write_text('name = "mine"\nduration = 1.0\n')
+    assert load_config("ellipse_fuzzy")["name"] == "mine"
+
+
+def test_unknown_name_is_refused_listing_the_shipped_names(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(FileNotFoundError) as info:
+        load_scenario("ellipse_fuzy")
+    message = str(info.value)
+    assert "\n" not in message and message.startswith("ellipse_fuzy: no such scenario file")
+    assert all(n in message for n in shipped.shipped_names()) and len(shipped.shipped_names()) == 10
+
+
+def test_every_shipped_scenario_has_a_one_line_description():
+    described = shipped.shipped_descriptions()
+    assert list(described) == sorted(f"{e}_{c}" for e, c in PAPER_RUNS)
+    for name, text in described.items():
+        assert text and "\n" not in text and len(text) <= 100, name
+
+
+def test_description_must_be_a_string():
+    with pytest.raises(ValueError, match=r"^x\.toml: description is 3; expected a string$"):
+        validate({"description": 3}, source="x.toml")
 
 
 def test_toml_syntax_error(tmp_path):
