@@ -22,6 +22,7 @@ from jaxauv.disturbance import GaussMarkovCurrent as GaussMarkovCurrent
 from jaxauv.disturbance import NoDisturbance as NoDisturbance
 from jaxauv.disturbance import PaperDisturbance as PaperDisturbance
 from jaxauv.disturbance import SumDisturbance as SumDisturbance
+from jaxauv.edits import with_settings as with_settings
 from jaxauv.guidance import GuidanceParams as GuidanceParams
 from jaxauv.monte_carlo import MonteCarloResult as MonteCarloResult
 from jaxauv.monte_carlo import montecarlo as montecarlo

@@ -497,12 +497,49 @@ def _read_toml(path: str | os.PathLike) -> dict:
         raise ValueError(f"{p}: not valid TOML: {err}") from None
 
 
-def load_config(path: str | os.PathLike) -> dict:
+def apply_overrides(config: dict, overrides: dict | None = None, **top_level: Any) -> dict:
+    """``config`` with ``overrides`` written into it (a new dictionary; nothing is checked).
+
+    ``overrides`` maps dotted keys (``"controller.kp0"``, ``"initial.position"``) or table
+    names (``"controller": {"kp0": ...}``, merged into the table) to values; ``top_level``
+    keywords that are not ``None`` (``duration=60.0``) are top-level keys.
+    """
+    out = copy.deepcopy(config)
+    items = [*(overrides or {}).items(), *((k, v) for k, v in top_level.items() if v is not None)]
+    for dotted, value in items:
+        if not isinstance(dotted, str) or not dotted:
+            raise ValueError(f"override key {dotted!r} is not a (dotted) key string")
+        *tables, last = dotted.split(".")
+        node = out
+        for i, name in enumerate(tables):
+            child = node.setdefault(name, {})
+            if not isinstance(child, dict):
+                where = ".".join(tables[: i + 1])
+                raise ValueError(f"override {dotted!r}: {where} is not a table")
+            node = child
+        if isinstance(value, dict) and isinstance(node.get(last), dict):
+            node[last] = apply_overrides(node[last], value)
+        else:
+            node[last] = copy.deepcopy(value)
+    return out
+
+
+def load_config(
+    path: str | os.PathLike, *, duration: float | None = None, overrides: dict | None = None
+) -> dict:
     """The checked configuration of a scenario file, every default filled in.
 
     ``path`` is a file, or the name of a shipped scenario (``"ellipse_fuzzy"``; see
     ``jaxauv scenarios``) where no file of that name exists. A file that gives no ``name`` is
     named after the file (its stem).
+
+    Args:
+        path: the file or shipped name.
+        duration: the run's duration [s] in place of the file's (a whole number of control
+            periods: the sample count is static).
+        overrides: values in place of the file's, by dotted key, e.g.
+            ``{"controller.kp0": [1.0, 2.0, 2.0], "initial.position": [60.0, 0.0, 0.0]}``
+            (see :func:`apply_overrides`); checked with the file, like the file's own.
 
     Raises:
         FileNotFoundError: neither a file nor a shipped scenario (the message lists them).
@@ -512,13 +549,21 @@ def load_config(path: str | os.PathLike) -> dict:
     raw = _read_toml(path)
     if isinstance(raw, dict) and "name" not in raw:
         raw["name"] = pathlib.Path(path).stem
-    return validate(raw, source=str(path))
+    source = str(path)
+    if isinstance(raw, dict) and (overrides or duration is not None):
+        raw = apply_overrides(raw, overrides, duration=duration)
+        given = [*(overrides or {}), *(["duration"] if duration is not None else [])]
+        source += f" with {', '.join(given)} given"
+    return validate(raw, source=source)
 
 
-def load_scenario(path: str | os.PathLike) -> Scenario:
+def load_scenario(
+    path: str | os.PathLike, *, duration: float | None = None, overrides: dict | None = None
+) -> Scenario:
     """Read, check and build the ``Scenario`` of a scenario file (SPEC §9) or of a shipped
-    scenario's name (``load_scenario("ellipse_fuzzy")``)."""
-    return build_scenario(load_config(path))
+    scenario's name: ``load_scenario("ellipse_fuzzy", duration=60.0,
+    overrides={"controller.kp0": [1.0, 2.0, 2.0]})``. Arguments as :func:`load_config`."""
+    return build_scenario(load_config(path, duration=duration, overrides=overrides))
 
 
 # --------------------------------------------------------------------------------------------
