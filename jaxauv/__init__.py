@@ -33,6 +33,7 @@ from jaxauv.paths import EllipsePath as EllipsePath
 from jaxauv.paths import HelixPath as HelixPath
 from jaxauv.paths import LinePath as LinePath
 from jaxauv.paths import TanhPath as TanhPath
+from jaxauv.precision import Float32Warning as Float32Warning
 from jaxauv.scenario import Scenario as Scenario
 from jaxauv.scenario import build_scenario as build_scenario
 from jaxauv.scenario import paper_scenario as paper_scenario

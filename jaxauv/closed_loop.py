@@ -28,6 +28,7 @@ from jaxauv.controllers import Measurement
 from jaxauv.guidance import desired_surge, guidance
 from jaxauv.metrics import safe_norm
 from jaxauv.plant import dynamics, flow_angles
+from jaxauv.precision import warn_if_float32
 from jaxauv.scenario import Scenario
 
 # A run whose pitch leaves |θ| < THETA_LIMIT is flagged diverged: ψ̇ = r/cosθ is singular at
@@ -221,6 +222,7 @@ def _scan(scenario: Scenario, record: bool, checkpoint: bool, observer, held=Non
     (size ``lanes`` or 1) and ``held`` is the disturbance sequence laid out the same way.
     Returns ``(final carry, final observer state or None, per-sample records or None)``.
     """
+    warn_if_float32()  # at trace time: the dtype of every run is fixed here
 
     def body(state, inputs):
         carry, observed = state

@@ -46,6 +46,7 @@ import math
 import pathlib
 import sys
 import time
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -59,6 +60,7 @@ from jax.sharding import PartitionSpec as P
 from jaxauv import uncertainty as unc
 from jaxauv.closed_loop import Status, batch_axes, scan_batch, summary_of
 from jaxauv.metrics import safe_norm
+from jaxauv.precision import Float32Warning
 from jaxauv.scenario import Scenario
 
 METRICS = ("mse", "mae", "max_error", "settling_time", "control_effort")
@@ -1019,7 +1021,10 @@ def run_command(args: argparse.Namespace) -> int:
     x64 = jax.config.jax_enable_x64
     try:
         jax.config.update("jax_enable_x64", not args.float32)  # SPEC: float64 by default
-        return _run(args)
+        with warnings.catch_warnings():
+            if args.float32:  # asked for: no Float32Warning
+                warnings.simplefilter("ignore", Float32Warning)
+            return _run(args)
     except _UsageError as err:
         print(f"jaxauv {COMMAND}: error: {_one_line(str(err))}", file=sys.stderr)
         return 2
