@@ -192,19 +192,23 @@ def run_metrics(scenario, trajectory, compile_time: float, run_time: float) -> d
     }
 
 
-def timed_simulate(scenario):
+def timed_simulate(scenario, log=None):
     """``(trajectory, compile_time, run_time)`` [s] of ``jaxauv.simulate(scenario)``.
 
     Compiles ahead of time so that the two are measured apart; the program is the one
-    ``simulate`` itself would run.
+    ``simulate`` itself would run. ``log`` (as :func:`_stderr_log`'s) is told each time.
     """
     from jaxauv.closed_loop import simulate
 
     start = time.perf_counter()
     compiled = simulate.lower(scenario).compile()
     compiled_at = time.perf_counter()
+    if log is not None:
+        log(f" compiled in {compiled_at - start:.1f} s; running ...", prefix=False, end="")
     trajectory = jax.block_until_ready(compiled(scenario))
     done = time.perf_counter()
+    if log is not None:
+        log(f" {done - compiled_at:.2f} s", prefix=False)
     return jax.tree_util.tree_map(np.asarray, trajectory), compiled_at - start, done - compiled_at
 
 
@@ -239,7 +243,9 @@ def simulate_command(args: argparse.Namespace) -> int:
     scenario = load_scenario_file(args.scenario, args.duration)
     out = prepare_output_dir(args.out)
 
-    trajectory, compile_time, run_time = timed_simulate(scenario)
+    log = _stderr_log("simulate")
+    log(f"compiling {scenario.name} ({scenario.n_samples} samples) ...", end="")
+    trajectory, compile_time, run_time = timed_simulate(scenario, log)
     summary = run_metrics(scenario, trajectory, compile_time, run_time)
 
     np.savez(
@@ -249,10 +255,24 @@ def simulate_command(args: argparse.Namespace) -> int:
         status_first_bad=trajectory.status.first_bad,
     )
     (out / "metrics.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    log(f"writing {len(FIGURES)} figures ...", end="")
+    start = time.perf_counter()
     write_figures(out, scenario, [(scenario.name, trajectory)])
+    log(f" {time.perf_counter() - start:.1f} s", prefix=False)
 
     print(_summary_text(summary, out))
     return 0
+
+
+def _stderr_log(command: str):
+    """``log(message, end="\\n", prefix=True)``: progress of ``jaxauv <command>`` on stderr
+    (stdout keeps the results)."""
+
+    def log(message: str, end: str = "\n", prefix: bool = True) -> None:
+        head = f"{PROG} {command}: " if prefix else ""
+        print(head + message, end=end, file=sys.stderr, flush=True)
+
+    return log
 
 
 def _summary_text(m: dict, out: pathlib.Path) -> str:

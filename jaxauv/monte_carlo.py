@@ -69,13 +69,20 @@ METRIC_UNITS = {
     "mae": "m",
     "max_error": "m",
     "settling_time": "s",
-    "control_effort": "N^2",
+    # mean of tau_u^2 [N^2] + tau_q^2 + tau_r^2 [(N m)^2]: a force and two moments
+    "control_effort": "N^2 + (N m)^2",
 }
 TRAJECTORY_FIELDS = ("error_norm", "state")
 PERCENTILES = (5, 50, 95)
 
 DEFAULT_MEMORY_BUDGET = 1 << 30  # bytes per chunk
 DEFAULT_MAX_CHUNK = 1024  # realisations; keeps the progress bar moving on long studies
+# A study is cut into at least MIN_CHUNKS chunks, so that its progress bar moves a handful of
+# times, unless that makes chunks smaller than MIN_CHUNK_PER_DEVICE realisations a device:
+# small chunks cost throughput (the benchmark's 101-point centroid loop runs at B = 64 within
+# 15 % of B = 1024, the exact one at 64 %; B = 32 is not in it).
+MIN_CHUNKS = 8
+MIN_CHUNK_PER_DEVICE = 32
 DEFAULT_TRAJECTORY_POINTS = 500  # downsampled samples kept when ``downsample`` is not given
 # Device memory of one realisation in a chunk, from XLA's memory analysis of the compiled
 # chunk program (CPU, float64, ellipse, 4000 samples): the loop body's working set is ~9 kB for
@@ -291,11 +298,15 @@ def choose_chunk_size(
     n_devices: int = 1,
     memory_budget_bytes: int = DEFAULT_MEMORY_BUDGET,
     max_chunk: int = DEFAULT_MAX_CHUNK,
+    min_chunks: int = MIN_CHUNKS,
 ) -> int:
-    """Realisations per chunk: as many as the budget holds, at most ``max_chunk`` and no more
-    than n needs, as a multiple of ``n_devices`` (at least one per device)."""
+    """Realisations per chunk: as many as the budget holds, at most ``max_chunk``, no more
+    than n needs, and small enough for ``min_chunks`` chunks (progress updates) unless that
+    goes below ``MIN_CHUNK_PER_DEVICE`` a device; a multiple of ``n_devices`` (at least one
+    per device). The results do not depend on it."""
     fits = max(1, memory_budget_bytes // max(1, per_realisation_bytes))
-    size = min(fits, max_chunk, _round_up(n, n_devices))
+    for_progress = max(MIN_CHUNK_PER_DEVICE * n_devices, -(-n // max(1, min_chunks)))
+    size = min(fits, max_chunk, for_progress, _round_up(n, n_devices))
     return max(n_devices, (size // n_devices) * n_devices)
 
 
@@ -905,9 +916,11 @@ class ProgressBar:
         if done == 0:
             # First call: before compiling; second: compiled, the clock starts.
             self.zero_calls += 1
-            self.start = now
             if self.zero_calls == 1:
                 self._write(f"{self.label}compiling ...", final=False)
+            elif self.zero_calls == 2:
+                self._write(f"{self.label}compiled in {now - self.start:.1f} s", final=False)
+            self.start = now
             return
         elapsed = now - self.start
         rate = done / elapsed if elapsed > 0 else float("inf")

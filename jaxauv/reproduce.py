@@ -48,6 +48,7 @@ import numpy as np
 from jaxauv import fuzzy, plots
 from jaxauv.closed_loop import simulate, simulate_batch
 from jaxauv.params import CASE_FACTORS, PARAM_NAMES, nominal
+from jaxauv.progress import CompileTimer, Progress, clock
 from jaxauv.scenario import build_scenario, paper_config, stack
 
 COMMAND = "reproduce"
@@ -487,6 +488,7 @@ def run_study(quick: bool = False, log: Callable[..., None] = _log) -> Study:
     }
     study = Study(quick, dict(durations), windows)
     plan = [(ex, desc, members) for ex in EXAMPLES for desc, members in _batches(ex, quick)]
+    study_start = time.perf_counter()
     for i, (example, desc, members) in enumerate(plan, start=1):
         scenarios = [
             m.scenario if m.scenario is not None else build_scenario(m.config) for m in members
@@ -498,8 +500,9 @@ def run_study(quick: bool = False, log: Callable[..., None] = _log) -> Study:
             end="",
         )
         start = time.perf_counter()
-        # checkpoint=False is passed positionally: the vmapped entry's in_axes expect it.
-        batch = jax.block_until_ready(simulate_batch(stack(scenarios), False))
+        with CompileTimer() as compiling:
+            # checkpoint=False is passed positionally: the vmapped entry's in_axes expect it.
+            batch = jax.block_until_ready(simulate_batch(stack(scenarios), False))
         elapsed = time.perf_counter() - start
         batch = jax.tree_util.tree_map(np.asarray, batch)
         T = float(scenarios[0].control_period)
@@ -516,7 +519,14 @@ def run_study(quick: bool = False, log: Callable[..., None] = _log) -> Study:
         study.timings.append(
             {"example": example, "batch": desc, "runs": len(members), "seconds": elapsed}
         )
-        log(f" {elapsed:.1f} s" + (f" ({'; '.join(diverged)})" if diverged else ""))
+        # The batches are alike (a compile and a run of a few seconds each): the ETA assumes
+        # the remaining ones take the mean so far.
+        remaining = (time.perf_counter() - study_start) / i * (len(plan) - i)
+        log(
+            f" compile {compiling.seconds:.1f} s, run {elapsed - compiling.seconds:.1f} s"
+            + (f" ({'; '.join(diverged)})" if diverged else "")
+            + (f"  ETA {clock(remaining)}" if i < len(plan) else "")
+        )
     return study
 
 
@@ -1057,8 +1067,10 @@ def kd_sweep_figure(tables: dict):
     return fig
 
 
-def write_figures(study: Study, tables: dict, out: pathlib.Path, log=_log) -> list[pathlib.Path]:
-    """Every file of :data:`FIGURE_FILES` into ``out``."""
+def write_figures(study: Study, tables: dict, out: pathlib.Path, log=_log,
+                  stream=None) -> list[pathlib.Path]:
+    """Every file of :data:`FIGURE_FILES` into ``out``, with a progress line on ``stream``
+    (default stderr)."""
     makers: dict[str, Callable[[], Any]] = {}
     for name in FUZZY_VARIANTS:
         makers[_fig05(name)] = lambda name=name: membership_figure(name)
@@ -1107,14 +1119,16 @@ def write_figures(study: Study, tables: dict, out: pathlib.Path, log=_log) -> li
     missing = set(FIGURE_FILES) ^ set(makers)
     assert not missing, f"figure makers and FIGURE_FILES differ: {sorted(missing)}"
 
-    log(f"reproduce: writing {len(FIGURE_FILES)} figures ...", end="")
     start = time.perf_counter()
+    bar = Progress(len(FIGURE_FILES), "reproduce: figures", "written", stream=stream)
+    bar.update(0)
     paths = []
-    for fname in FIGURE_FILES:
+    for i, fname in enumerate(FIGURE_FILES, start=1):
         path = out / fname
         _save(makers[fname](), path)
         paths.append(path)
-    log(f" {time.perf_counter() - start:.1f} s")
+        bar.update(i, fname)
+    log(f"reproduce: {len(FIGURE_FILES)} figures in {time.perf_counter() - start:.1f} s")
     return paths
 
 

@@ -13,6 +13,7 @@ import io
 import json
 import math
 import pathlib
+import re
 import subprocess
 import sys
 import textwrap
@@ -207,7 +208,14 @@ def test_simulate_a_shipped_scenario_by_name_from_any_directory(tmp_path, monkey
     assert cli.main(["simulate", "ellipse_pid1", "--out", "run", "--duration", "1"]) == 0
     m = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert (m["name"], m["n_samples"]) == ("ellipse_pid1", 20)
-    assert "ellipse_pid1: 20 samples" in capsys.readouterr().out
+    captured = capsys.readouterr()
+    assert "ellipse_pid1: 20 samples" in captured.out
+    # Progress on stderr: the compile announced, then its time, the run's, the figures'.
+    assert re.fullmatch(
+        r"jaxauv simulate: compiling ellipse_pid1 \(20 samples\) \.\.\. compiled in \d+\.\d s; "
+        r"running \.\.\. \d+\.\d\d s\njaxauv simulate: writing 6 figures \.\.\. \d+\.\d s\n",
+        captured.err,
+    ), captured.err
 
 
 def test_unknown_scenario_name_is_one_line_listing_the_shipped(tmp_path, monkeypatch, capsys):

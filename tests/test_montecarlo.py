@@ -5,6 +5,7 @@ two cores), which is what these tests pay for.
 """
 
 import dataclasses
+import io
 import json
 import math
 import os
@@ -452,6 +453,10 @@ def test_chunk_size_from_memory_budget(base):
     assert mc.choose_chunk_size(13, mib, n_devices=2, memory_budget_bytes=100 * mib) == 14
     assert mc.choose_chunk_size(10**6, 1, memory_budget_bytes=mib) == mc.DEFAULT_MAX_CHUNK
     assert mc.choose_chunk_size(10, 10 * mib, n_devices=4, memory_budget_bytes=mib) == 4
+    # Progress: n = 256 runs in MIN_CHUNKS = 8 chunks of 32, not one; small n in one.
+    assert mc.choose_chunk_size(256, 1, memory_budget_bytes=mib) == 256 // mc.MIN_CHUNKS == 32
+    assert mc.choose_chunk_size(256, 1, n_devices=2, memory_budget_bytes=mib) == 64
+    assert mc.choose_chunk_size(20, 1, memory_budget_bytes=mib) == 20
     # A Gauss-Markov current carries an n x 5 sequence through the scan: the estimate grows
     # with the horizon by SEQUENCE_BYTES_FACTOR x 8 bytes x 5 per sample.
     spec = unc.UncertaintySpec(current=unc.CurrentUncertainty(jnp.ones(5), jnp.ones(5)))
@@ -488,3 +493,19 @@ def test_memory_estimate_covers_the_compiled_chunk(controller, current, trajecto
     used = memory.argument_size_in_bytes + memory.output_size_in_bytes
     used += memory.temp_size_in_bytes
     assert estimate * size >= used, (estimate, used / size)
+
+
+def test_progress_of_a_default_study_moves_several_times():
+    """n = 256 with the default chunking: the bar says it compiles, how long that took, and
+    then moves MIN_CHUNKS times (one chunk would jump from compiling to done)."""
+    stream = io.StringIO()
+    base = paper_scenario("ellipse", "pid1", duration=0.5)
+    bar = mc.ProgressBar(stream=stream)
+    result = mc.montecarlo(base, 256, 3, progress=bar)
+    lines = stream.getvalue().splitlines()
+    assert result.n_chunks == mc.MIN_CHUNKS and result.chunk_size == 32
+    assert lines[0] == "compiling ..." and lines[1].startswith("compiled in ")
+    assert len(lines) == 2 + mc.MIN_CHUNKS
+    assert [line.split("]")[1].split()[0] for line in lines[2:]] == [
+        f"{32 * (i + 1)}/256" for i in range(mc.MIN_CHUNKS)
+    ]

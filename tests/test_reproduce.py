@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import pathlib
+import re
 
 import numpy as np
 import pytest
@@ -83,7 +84,13 @@ def test_quick_run_progress_and_total_time_on_stderr(quick_run):
     _, _, stderr = quick_run
     lines = [line for line in stderr.splitlines() if line.startswith("reproduce: [")]
     assert len(lines) >= 10  # one per batch: five structures per example
-    assert all(line.rstrip().endswith("s") or "diverged" in line for line in lines)
+    # Each batch: its compile and run times apart; the study's ETA on all but the last.
+    assert all(re.search(r" compile \d+\.\d s, run \d+\.\d s", line) for line in lines)
+    assert all("  ETA " in line for line in lines[:-1]) and "ETA" not in lines[-1]
+    # The figure stage has its own progress line, ending at every figure written.
+    n = len(reproduce.FIGURE_FILES)
+    figures = [line for line in stderr.splitlines() if line.startswith("reproduce: figures [")]
+    assert figures[0].endswith(f" 0/{n} written") and f" {n}/{n} written " in figures[-1]
     assert "reproduce: total" in stderr.splitlines()[-1]
 
 
