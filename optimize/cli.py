@@ -34,6 +34,16 @@ from optimize.targets import GROUPS, RULE_MODES
 FIGURES = ("loss", "membership", "surfaces", "mc_histogram")
 
 
+class _DefaultsHelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Every option's default in its help; an option whose default is "not given" (None, a
+    flag's False) or that is required says what happens in words instead."""
+
+    def _get_help_string(self, action):
+        if action.required or action.default is None or action.default is False:
+            return action.help
+        return super()._get_help_string(action)
+
+
 def register(subparsers) -> None:
     """Add the ``tune`` subcommand (the ``jaxauv.commands`` entry point)."""
     p = subparsers.add_parser(
@@ -41,48 +51,61 @@ def register(subparsers) -> None:
         help="tune gains, scales, membership functions and rules by gradients through the loop",
         description="Tune a scenario's controller by gradient descent on a Monte Carlo "
         "objective (mean MSE over training realisations), validating on unseen realisations "
-        "every k steps; writes tuned.toml, log.csv, checkpoint.npz, summary.json and figures.",
+        "every k steps; writes tuned.toml, log.csv, checkpoint.npz, summary.json and figures. "
+        "A step runs the batch forward and backward; the time of the first step, printed "
+        "after it, gives an estimate of the whole run.",
+        formatter_class=_DefaultsHelpFormatter,
     )
     p.add_argument("scenario", metavar="SCENARIO", help="scenario file to tune, or a shipped "
                    "scenario's name (listed by `jaxauv scenarios`)")
     p.add_argument("--targets", default="gains", metavar="LIST",
                    help=f"comma-separated groups ({', '.join(GROUPS)}) or leaves (kp0, "
-                   "output_scale, input_centres, delta_y, ...; per channel: kp0.psi); "
-                   "default: gains")
-    p.add_argument("--steps", type=int, default=100, metavar="N", help="optimizer steps")
+                   "output_scale, input_centres, delta_y, ...; per channel: kp0.psi)")
+    p.add_argument("--steps", type=int, default=100, metavar="N",
+                   help="optimizer steps (0: validate the input only)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
     p.add_argument("--resume", action="store_true",
                    help="continue the run checkpointed in DIR (same settings; --steps may grow)")
     p.add_argument("--batch", type=int, default=16, metavar="B",
-                   help="training realisations per step (default 16)")
+                   help="training realisations per step")
     p.add_argument("--lr", type=float, default=0.05,
-                   help="Adam learning rate on the raw (mostly log-scale) parameters")
-    p.add_argument("--seed", type=int, help="PRNG seed (default: [montecarlo] seed, else 0)")
+                   help="Adam learning rate on the raw (mostly log-scale) parameters: roughly "
+                   "the relative change of a gain per step")
+    p.add_argument("--seed", type=int,
+                   help="PRNG seed (default: the scenario's [montecarlo] seed, else 0)")
     p.add_argument("--train-duration", type=float, metavar="S",
                    help="training horizon [s] (default: the scenario's duration)")
     p.add_argument("--validation-duration", type=float, metavar="S",
                    help="validation horizon [s] (default: the scenario's duration)")
     p.add_argument("--validation-size", type=int, default=256, metavar="N",
-                   help="validation realisations (default 256)")
+                   help="validation realisations")
     p.add_argument("--validate-every", type=int, default=10, metavar="K",
-                   help="validate, keep the best and checkpoint every K steps (default 10)")
+                   help="validate, keep the best and checkpoint every K steps (and at the "
+                   "last step)")
     p.add_argument("--defuzz", choices=("scenario", *DEFUZZ_METHODS), default="scenario",
-                   help="defuzzifier to tune with: the scenario's (default), the Mamdani "
+                   help="defuzzifier to tune with: the scenario's, the Mamdani "
                    "'centroid'/'exact' (gradients a.e.), or the smooth 'centre_of_sets'")
     p.add_argument("--rules", choices=RULE_MODES, default="value",
                    help="rule encoding: one continuous consequent per rule (value) or "
                    "softmax weights over the output sets")
-    p.add_argument("--mse", type=float, default=1.0, help="objective weight of MSE")
-    p.add_argument("--mae", type=float, default=0.0, help="objective weight of MAE")
+    p.add_argument("--mse", type=float, default=1.0,
+                   help="objective weight of a run's MSE [1/m^2]")
+    p.add_argument("--mae", type=float, default=0.0,
+                   help="objective weight of a run's MAE [1/m]")
     p.add_argument("--effort", type=float, default=0.0,
-                   help="objective weight of the mean squared torque")
+                   help="objective weight of a run's control effort, the mean of "
+                   "tau_u^2 + tau_q^2 + tau_r^2 [1/(N^2 + (N m)^2)]; ~1e-7 makes it "
+                   "comparable to the MSE")
     p.add_argument("--cvar", type=float, metavar="ALPHA",
-                   help="blend in the mean of the worst ALPHA fraction of the batch")
-    p.add_argument("--cvar-weight", type=float, default=0.5, metavar="W")
+                   help="blend in the CVaR: the mean loss of the worst ALPHA fraction of the "
+                   "batch, ALPHA in (0, 1] (default: off, the plain mean)")
+    p.add_argument("--cvar-weight", type=float, default=0.5, metavar="W",
+                   help="with --cvar, loss = (1 - W) mean + W CVaR, W in [0, 1]")
     p.add_argument("--penalty", type=float, default=100.0,
-                   help="loss of a diverged realisation (default 100)")
+                   help="loss of a diverged realisation; the progress line shows it apart "
+                   "from the MSE")
     p.add_argument("--segment", type=int, metavar="L",
-                   help="truncate the gradient every L samples (default: full gradient)")
+                   help="truncate the gradient every L samples (default: the full gradient)")
     p.add_argument("--no-checkpoint", action="store_true",
                    help="do not rematerialise samples in the backward pass (more memory)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
@@ -140,17 +163,22 @@ def run(args: argparse.Namespace) -> int:
 
     base = result.setup.base
     tuned_defuzz = getattr(getattr(base.controller, "system", None), "defuzz", None)
-    before, after = (optimize.training.validation_row(r) for r in
+    before, after = (optimize.training.validation_row(r, result.setup.objective) for r in
                      (result.validation_before, result.validation_best))
+    improved = result.best_step > 0
+    # No step beat the input: write the input's own values (not a decode of their encoding).
+    values = result.values() if improved else {}
+    tuned_defuzz_written = tuned_defuzz if defuzz is not None and improved else None
     header = (
         f"Tuned by `jaxauv tune {args.scenario} --targets {args.targets} --steps {args.steps}`"
-        f"\nbest validation step {result.best_step}: validation loss "
+        + ("" if improved else "\nno improvement: the values are the input's")
+        + f"\nbest validation step {result.best_step}: validation loss "
         f"{before['val_loss']:.6g} -> {after['val_loss']:.6g}, MSE {before['val_mse']:.6g} -> "
         f"{after['val_mse']:.6g} m^2, failure rate {before['val_failure_rate']:.3g} -> "
         f"{after['val_failure_rate']:.3g} ({args.validation_size} validation realisations)"
     )
-    optimize.save_tuned(config, result.values(), out / "tuned.toml",
-                        defuzz=tuned_defuzz if defuzz is not None else None, header=header)
+    optimize.save_tuned(config, values, out / "tuned.toml", defuzz=tuned_defuzz_written,
+                        header=header)
     summary = {
         "scenario": str(args.scenario),
         "targets": {k: v for k, v in result.setup.targets.items()},
@@ -158,6 +186,7 @@ def run(args: argparse.Namespace) -> int:
         "steps": args.steps,
         "batch": args.batch,
         "best_step": result.best_step,
+        "improved": improved,
         "validation_size": args.validation_size,
         "before": before,
         "after": after,
@@ -168,12 +197,25 @@ def run(args: argparse.Namespace) -> int:
                                       encoding="utf-8")
     if not args.no_plots:
         write_figures(out, result)
-    print(f"tuned {args.targets} of {scenario.name}: best validation step {result.best_step}")
-    print(f"  validation loss {before['val_loss']:.4g} -> {after['val_loss']:.4g}   "
-          f"MSE {before['val_mse']:.4g} -> {after['val_mse']:.4g} m^2   failures "
+    if improved:
+        print(f"tuned {args.targets} of {scenario.name}: best validation step "
+              f"{result.best_step}")
+    else:
+        print(f"no improvement: tuned.toml equals the input (no step of {args.steps} beat "
+              f"the input's validation loss; try more --steps or another --lr)")
+    print(f"  validation loss {_loss_text(before)} -> {_loss_text(after)}")
+    print(f"  MSE {before['val_mse']:.4g} -> {after['val_mse']:.4g} m^2   failures "
           f"{before['val_failure_rate']:.1%} -> {after['val_failure_rate']:.1%}")
     print(f"  wrote tuned.toml, log.csv, checkpoint.npz, summary.json to {out}")
     return 0
+
+
+def _loss_text(row: dict) -> str:
+    """A validation loss, with its divergence-penalty part when members diverged."""
+    if not row["val_penalty"]:
+        return f"{row['val_loss']:.4g}"
+    return (f"{row['val_loss']:.4g} (of which divergence penalty {row['val_penalty']:.4g}, "
+            f"{row['val_failure_rate']:.1%} diverged)")
 
 
 def write_figures(out: pathlib.Path, result) -> list[pathlib.Path]:

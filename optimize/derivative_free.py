@@ -23,6 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxauv.progress import CompileTimer
 from jaxauv.scenario import Scenario
 from jaxauv.uncertainty import UncertaintySpec
 from optimize.objective import Objective, population_losses
@@ -130,43 +131,48 @@ def evolution_strategy(
     started = time.perf_counter()
     as_tree = lambda v: {n: x[0] for n, x in _from_vectors(v[None], trainable, index).items()}  # noqa: E731
     best_tree = current = as_tree(mean)
-    results = validate(setup, current, frozen)
+    with CompileTimer() as timer:
+        results = validate(setup, current, frozen)
+    compile_s = timer.seconds  # excluded from the reported time per generation
     before = best_results = results
-    row = {"step": 0, "realisation_runs": 0, **validation_row(results)}
+    row = {"step": 0, "realisation_runs": 0, **validation_row(results, objective)}
     best_step, best_val = 0, row["val_loss"]
     row["elapsed_s"] = time.perf_counter() - started
     log.append(row)
 
     for g in range(generations):
-        z = rng.standard_normal((population, d))
-        candidates = _from_vectors(mean + sigma * z, trainable, index)
-        batch = setup.train_batch(g * realisations, realisations)
-        losses, _, bad = population_losses(candidates, frozen, setup.mask, setup.space, batch,
-                                           objective)
-        losses = np.asarray(losses)
-        order = np.argsort(losses, kind="stable")[:mu]
-        step = w @ z[order]
-        mean = mean + sigma * step
-        path = (1.0 - c_sigma) * path + math.sqrt(c_sigma * (2.0 - c_sigma) * mu_eff) * step
-        sigma *= math.exp((c_sigma / d_sigma) * (np.linalg.norm(path) / chi_d - 1.0))
-        row = {
-            "step": g + 1,
-            "train_loss": float(losses[order[0]]),
-            "train_failures": int(np.asarray(bad)[order[0]].sum()),
-            "realisation_runs": (g + 1) * population * realisations,
-        }
-        if (g + 1) % validation_every == 0 or g + 1 == generations:
-            current = as_tree(mean)
-            results = validate(setup, current, frozen)
-            row.update(validation_row(results))
-            if row["val_loss"] < best_val:
-                best_step, best_val = g + 1, row["val_loss"]
-                best_tree, best_results = current, results
+        with CompileTimer() as timer:
+            z = rng.standard_normal((population, d))
+            candidates = _from_vectors(mean + sigma * z, trainable, index)
+            batch = setup.train_batch(g * realisations, realisations)
+            losses, _, bad = population_losses(candidates, frozen, setup.mask, setup.space, batch,
+                                               objective)
+            losses = np.asarray(losses)
+            order = np.argsort(losses, kind="stable")[:mu]
+            step = w @ z[order]
+            mean = mean + sigma * step
+            path = (1.0 - c_sigma) * path + math.sqrt(c_sigma * (2.0 - c_sigma) * mu_eff) * step
+            sigma *= math.exp((c_sigma / d_sigma) * (np.linalg.norm(path) / chi_d - 1.0))
+            row = {
+                "step": g + 1,
+                "train_loss": float(losses[order[0]]),
+                "train_failures": int(np.asarray(bad)[order[0]].sum()),
+                "realisation_runs": (g + 1) * population * realisations,
+            }
+            if (g + 1) % validation_every == 0 or g + 1 == generations:
+                current = as_tree(mean)
+                results = validate(setup, current, frozen)
+                row.update(validation_row(results, objective))
+                if row["val_loss"] < best_val:
+                    best_step, best_val = g + 1, row["val_loss"]
+                    best_tree, best_results = current, results
+        compile_s += timer.seconds
         row["elapsed_s"] = time.perf_counter() - started
         log.append(row)
         if report is not None:
-            report(row, (best_step, best_val), row["elapsed_s"] / (g + 1),
-                   row["realisation_runs"] / max(row["elapsed_s"], 1e-9))
+            running = max(row["elapsed_s"] - compile_s, 1e-9)
+            report(row, (best_step, best_val), running / (g + 1),
+                   row["realisation_runs"] / running)
 
     return TuneResult(
         setup=setup,

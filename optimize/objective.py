@@ -42,8 +42,9 @@ class Objective:
     Args:
         mse: weight of a member's MSE [1/m²].
         mae: weight of its MAE [1/m].
-        control_effort: weight of its mean ‖τ‖² [1/(N² or N²m²)]; ‖τ‖ is ~10³, so weights
-            around 1e-7 make it comparable to the MSE.
+        control_effort: weight of its mean ‖τ‖² = τ_u² + τ_q² + τ_r², a surge force [N] and
+            two moments [N m] summed, so the weight is in 1/(N² + (N m)²); ‖τ‖ is ~10³, so
+            weights around 1e-7 make it comparable to the MSE.
         cvar_fraction: α in (0, 1]: also average the worst ⌈α·B⌉ member losses; ``None``: off.
         cvar_weight: with ``cvar_fraction``, loss = (1 − w)·mean + w·CVaR.
         divergence_penalty: the loss of a diverged member (in the units of the loss); it

@@ -32,6 +32,7 @@ import numpy as np
 import optax
 
 from jaxauv.controllers import FuzzyPIDController
+from jaxauv.progress import CompileTimer, clock, duration, significant
 from jaxauv.scenario import Scenario
 from jaxauv.uncertainty import UncertaintySpec, as_key, default_uncertainty, sample_scenarios
 from optimize import checkpoint as ckpt
@@ -49,9 +50,13 @@ from optimize.targets import (
 TRAIN_STREAM, VALIDATION_STREAM, TEST_STREAM = 0, 1, 2
 CHECKPOINT_FILE = "checkpoint.npz"
 LOG_FILE = "log.csv"
+# train_penalty / val_penalty: the part of the loss that is the divergence penalty of the
+# diverged members (the rest is the objective's run terms, e.g. the MSE). step_s: the step's
+# time without compilation; compile_s: what it spent compiling.
 LOG_FIELDS = (
-    "step", "train_loss", "train_failures", "grad_norm", "val_loss", "val_mse", "val_mae",
-    "val_failure_rate", "realisation_runs", "elapsed_s",
+    "step", "train_loss", "train_penalty", "train_failures", "grad_norm", "val_loss",
+    "val_penalty", "val_mse", "val_mae", "val_failure_rate", "realisation_runs", "step_s",
+    "compile_s", "elapsed_s",
 )
 VALIDATION_FIELDS = ("loss", "bad", "mse", "mae", "control_effort")  # per member, (N,)
 
@@ -202,13 +207,23 @@ def validate(setup: Setup, trainable, frozen) -> dict[str, np.ndarray]:
     return out
 
 
-def validation_row(results: Mapping[str, np.ndarray]) -> dict:
-    """The log's validation columns: loss, mean MSE and MAE of the runs that stayed valid, and
-    the failure rate."""
+def penalty_part(losses, bad, objective: Objective | None = None) -> float:
+    """The part of the batch loss ``Σ wᵢ ℓᵢ`` that the diverged members (``bad``) contribute:
+    their divergence penalty, with the objective's weights (the mean's, or with its CVaR)."""
+    losses = np.asarray(losses, dtype=float)
+    objective = objective if objective is not None else Objective()
+    w = np.asarray(objective.weights(jnp.asarray(losses)))
+    return float(np.sum(np.where(np.asarray(bad), w * losses, 0.0)))
+
+
+def validation_row(results: Mapping[str, np.ndarray], objective: Objective | None = None) -> dict:
+    """The log's validation columns: loss and its divergence-penalty part, mean MSE and MAE of
+    the runs that stayed valid, and the failure rate."""
     ok = ~results["bad"]
     mean = lambda x: float(np.mean(x[ok])) if ok.any() else math.nan  # noqa: E731
     return {
         "val_loss": float(results["batch_loss"]),
+        "val_penalty": penalty_part(results["loss"], results["bad"], objective),
         "val_mse": mean(results["mse"]),
         "val_mae": mean(results["mae"]),
         "val_failure_rate": float(np.mean(results["bad"])),
@@ -274,25 +289,60 @@ def write_log(path: str | pathlib.Path, log: list[dict]) -> None:
 
 
 class ProgressLine:
-    """One updating line on a terminal (a new line per update elsewhere)."""
+    """The tuner's progress on ``stream`` (stderr): one updating line on a terminal, a line per
+    update elsewhere, and one-off notes (compile times, the estimate, a resume)."""
 
-    def __init__(self, total: int, label: str = "tune", stream=None):
-        self.total, self.label = total, label
+    def __init__(self, total: int, label: str = "tune", stream=None, batch_size: int | None = None,
+                 objective: Objective | None = None):
+        self.total, self.label, self.batch_size = total, label, batch_size
+        self.objective = objective if objective is not None else Objective()
         self.stream = stream if stream is not None else sys.stderr
         self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.open_line = False
+
+    def note(self, text: str) -> None:
+        """A line of its own (after a pending progress line)."""
+        if self.open_line:
+            self.stream.write("\n")
+            self.open_line = False
+        self.stream.write(f"{self.label}: {text}\n")
+        self.stream.flush()
+
+    def _split(self, loss, penalty, failures, size) -> str:
+        """``loss`` and, when members diverged, its two parts: the run terms and the penalty."""
+        if loss is None or not math.isfinite(loss):
+            return "-"
+        text = significant(loss, 4)
+        if penalty:
+            o = self.objective
+            terms = "MSE" if (o.mse, o.mae, o.control_effort, o.pitch_barrier) == (1, 0, 0, 0) \
+                else "run terms"
+            diverged = f"{failures}/{size} diverged" if size else f"{failures} diverged"
+            text += (f" = {terms} {significant(loss - penalty, 4)} + divergence penalty "
+                     f"{significant(penalty, 4)} ({diverged})")
+        return text
 
     def __call__(self, row: dict, best: tuple[int, float], seconds_per_step: float,
-                 runs_per_second: float) -> None:
-        fmt = lambda x: "-" if x is None or not math.isfinite(x) else f"{x:.4g}"  # noqa: E731
-        text = (
-            f"{self.label} step {row['step']}/{self.total}  train {fmt(row.get('train_loss'))}"
-            f"  val {fmt(row.get('val_loss'))} (best {fmt(best[1])} @ {best[0]})"
-            f"  {seconds_per_step:.2f} s/step, {runs_per_second:.0f} runs/s"
-        )
+                 runs_per_second: float, eta: float = math.nan) -> None:
+        """``seconds_per_step`` and ``runs_per_second`` without compilation; ``eta`` [s]."""
+        text = f"{self.label} step {row['step']}/{self.total}"
+        if row.get("train_loss") is not None:
+            text += "  train " + self._split(row["train_loss"], row.get("train_penalty"),
+                                             row.get("train_failures"), self.batch_size)
+        if row.get("val_loss") is not None:
+            rate = row.get("val_failure_rate") or 0.0
+            text += "  val " + self._split(row["val_loss"], row.get("val_penalty"),
+                                           f"{100 * rate:.3g} %", None)
+        text += f"  (best {significant(best[1], 4)} @ {best[0]})"
+        if math.isfinite(seconds_per_step):
+            text += (f"  {significant(seconds_per_step)} s/step, "
+                     f"{significant(runs_per_second)} runs/s")
+        if math.isfinite(eta) and row["step"] < self.total:
+            text += f"  ETA {clock(eta)}"
+        final = row["step"] >= self.total
         if self.tty:
-            self.stream.write("\r" + text.ljust(100))
-            if row["step"] >= self.total:
-                self.stream.write("\n")
+            self.stream.write("\r" + text.ljust(100) + ("\n" if final else ""))
+            self.open_line = not final
         else:
             self.stream.write(text + "\n")
         self.stream.flush()
@@ -403,8 +453,14 @@ def tune(
         validation_best = {k: np.asarray(v) for k, v in trees["validation_best"].items()}
         state = meta["state"]
 
-    report = _progress(progress, steps)
+    report = _progress(progress, steps, batch_size, objective)
     started = time.perf_counter() - state["elapsed"]
+    # This session's timings without compilation, for the per-step time, the rate and the ETA.
+    timing = {"steps": 0, "step_s": 0.0, "validations": 0, "validation_s": 0.0}
+    if state["step"] > 0:
+        _note(report, f"resuming from step {state['step']} of {path} (best validation "
+                      f"{significant(state['best_validation'], 4)} at step {state['best_step']})"
+                      f"; running to step {steps}")
 
     def save() -> None:
         if out_dir is None:
@@ -417,49 +473,89 @@ def tune(
         }, {"fingerprint": setup.fingerprint(), "state": state})
         write_log(out_dir / LOG_FILE, state["log"])
 
+    def remaining(step: int) -> float:
+        """Seconds left after ``step``: its mean step and validation times, still to come."""
+        if not timing["steps"]:
+            return math.nan
+        per_step = timing["step_s"] / timing["steps"]
+        per_validation = timing["validation_s"] / max(timing["validations"], 1)
+        return (steps - step) * per_step + _validations(step, steps, validation_every) * (
+            per_validation)
+
     def record(row: dict) -> None:
         row["elapsed_s"] = time.perf_counter() - started
         state["log"].append(row)
         if report is not None:
-            n = max(row["step"], 1)
-            report(row, (state["best_step"], state["best_validation"]), row["elapsed_s"] / n,
-                   row["realisation_runs"] / max(row["elapsed_s"], 1e-9))
+            per_step = timing["step_s"] / timing["steps"] if timing["steps"] else math.nan
+            report(row, (state["best_step"], state["best_validation"]), per_step,
+                   batch_size / per_step if per_step > 0 else math.nan, remaining(row["step"]))
         if callback is not None:
             callback(row)
 
-    def validate_now(row: dict) -> None:
+    def validate_now(row: dict) -> float:
+        """Validate; returns the seconds it spent compiling."""
         nonlocal best, validation_before, validation_best
-        results = validate(setup, trainable, frozen)
-        row.update(validation_row(results))
+        begin = time.perf_counter()
+        with CompileTimer() as compiling:
+            results = validate(setup, trainable, frozen)
+        timing["validations"] += 1
+        timing["validation_s"] += time.perf_counter() - begin - compiling.seconds
+        row.update(validation_row(results, objective))
         if validation_before is None:
             validation_before = results
         if row["val_loss"] < state["best_validation"]:
             state["best_validation"], state["best_step"] = row["val_loss"], row["step"]
             best, validation_best = trainable, results
+        return compiling.seconds
 
     if state["step"] == 0 and not state["log"]:
         row = {"step": 0, "realisation_runs": 0}
-        validate_now(row)
+        n_val = int(setup.validation_batch.initial_state.shape[0])
+        _note(report, f"compiling the validation ({n_val} realisations of "
+                      f"{setup.validation_base.n_samples} samples) ...")
+        row["compile_s"] = validate_now(row)
+        _note(report, f"validation compiled in {row['compile_s']:.1f} s, ran in "
+                      f"{timing['validation_s']:.2f} s")
         record(row)
         save()
 
     for t in range(state["step"], steps):
-        batch = setup.train_batch(t * batch_size, batch_size)
-        loss, grad, info = loss_and_grad(trainable, frozen, setup.mask, setup.space, batch,
-                                         objective, checkpoint, segment)
-        updates, opt_state = update(grad, opt_state, trainable)
-        trainable = optax.apply_updates(trainable, updates)
+        first = timing["steps"] == 0
+        if first:
+            _note(report, f"compiling the gradient ({batch_size} realisations of "
+                          f"{setup.train_base.n_samples} samples) ...")
+        begin = time.perf_counter()
+        with CompileTimer() as compiling:
+            batch = setup.train_batch(t * batch_size, batch_size)
+            loss, grad, info = loss_and_grad(trainable, frozen, setup.mask, setup.space, batch,
+                                             objective, checkpoint, segment)
+            updates, opt_state = update(grad, opt_state, trainable)
+            trainable = optax.apply_updates(trainable, updates)
+            row = {
+                "step": t + 1,
+                "train_loss": float(loss),
+                "train_penalty": penalty_part(info["loss"], info["bad"], objective),
+                "train_failures": int(np.sum(np.asarray(info["bad"]))),
+                "grad_norm": float(optax.tree.norm(grad)),
+                "realisation_runs": (t + 1) * batch_size,
+            }
+        row["step_s"] = time.perf_counter() - begin - compiling.seconds
+        row["compile_s"] = compiling.seconds
+        timing["steps"] += 1
+        timing["step_s"] += row["step_s"]
         state["step"] = t + 1
-        row = {
-            "step": t + 1,
-            "train_loss": float(loss),
-            "train_failures": int(np.sum(np.asarray(info["bad"]))),
-            "grad_norm": float(optax.tree.norm(grad)),
-            "realisation_runs": (t + 1) * batch_size,
-        }
         validating = (t + 1) % validation_every == 0 or t + 1 == steps
         if validating:
-            validate_now(row)
+            row["compile_s"] += validate_now(row)
+        if first:
+            rate = significant(batch_size / row["step_s"]) if row["step_s"] > 0 else "-"
+            text = (f"gradient compiled in {compiling.seconds:.1f} s; a step takes "
+                    f"{significant(row['step_s'])} s ({rate} runs/s)")
+            if t + 1 < steps:
+                text += (f": estimated {duration(remaining(t + 1))} for the {steps - t - 1} "
+                         f"steps and {_validations(t + 1, steps, validation_every)} "
+                         f"validations left")
+            _note(report, text)
         record(row)
         if validating:
             save()
@@ -482,10 +578,24 @@ def _fields(results: Mapping | None) -> dict:
     return {k: np.asarray(results[k]) for k in keys} if results is not None else {}
 
 
-def _progress(progress, total: int):
+def _progress(progress, total: int, batch_size: int | None = None,
+              objective: Objective | None = None):
     if progress is True:
-        return ProgressLine(total)
+        return ProgressLine(total, batch_size=batch_size, objective=objective)
     return progress or None
+
+
+def _note(report, text: str) -> None:
+    """A one-off line on a progress reporter that takes notes (``ProgressLine``)."""
+    if report is not None and hasattr(report, "note"):
+        report.note(text)
+
+
+def _validations(step: int, steps: int, every: int) -> int:
+    """Validations after ``step`` up to ``steps``: every ``every`` steps, and at the last."""
+    if step >= steps:
+        return 0
+    return steps // every - step // every + (0 if steps % every == 0 else 1)
 
 
 def _check_fingerprint(stored: dict, current: dict, path) -> None:

@@ -7,7 +7,10 @@ the compiled programs are shared between tests through module-level fixtures.
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
+import io
+import json
 
 import hypothesis.extra.numpy as hnp
 import hypothesis.strategies as st
@@ -19,10 +22,11 @@ from conftest import tree_allclose
 from hypothesis import given, settings
 
 import optimize
+import optimize.cli
 from jaxauv import cli, fuzzy
 from jaxauv.fuzzy import paper_rule_indices
 from jaxauv.scenario import build_scenario, paper_config
-from jaxauv.scenario_file import dump_config, load_scenario, validate
+from jaxauv.scenario_file import dump_config, load_config, load_scenario, validate
 
 # --------------------------------------------------------------------------------------------
 # Scenario files: optional [fuzzy] keys for tuned membership parameters and rules
@@ -357,7 +361,7 @@ def test_evolution_strategy_spends_its_budget_and_validates(base):
     ).log[0]["val_loss"]
 
 
-def test_cli_tune_writes_a_loadable_tuned_toml_and_resumes(tmp_path):
+def test_cli_tune_writes_a_loadable_tuned_toml_and_resumes(tmp_path, capsys):
     scenario_file = tmp_path / "scenario.toml"
     scenario_file.write_text(dump_config(_config()))
     out = tmp_path / "run"
@@ -373,5 +377,71 @@ def test_cli_tune_writes_a_loadable_tuned_toml_and_resumes(tmp_path):
     original = build_scenario(_config()).controller.gains.kp
     assert not np.array_equal(tuned.controller.gains.kp, original)
     assert cli.main(args) == 2  # an existing run is not overwritten without --resume
+    capsys.readouterr()
     assert cli.main([*args[:5], "3", *args[6:], "--resume"]) == 0
     assert len((out / "log.csv").read_text().splitlines()) == 1 + 4  # header, steps 0..3
+    err = capsys.readouterr().err
+    assert f"tune: resuming from step 2 of {out / 'checkpoint.npz'}" in err
+    assert "running to step 3" in err
+
+
+# --------------------------------------------------------------------------------------------
+# What `jaxauv tune` says: timings without compilation, the loss split, no improvement, --help
+
+
+def test_progress_line_splits_the_loss_and_keeps_significant_digits():
+    stream = io.StringIO()
+    line = optimize.training.ProgressLine(100, stream=stream, batch_size=16)
+    row = {"step": 7, "train_loss": 50.8, "train_penalty": 50.0, "train_failures": 8,
+           "val_loss": 0.8, "val_penalty": 0.0, "val_failure_rate": 0.0}
+    line(row, (5, 0.75), 6.25, 0.16, 125.0)
+    text = stream.getvalue()
+    assert "train 50.8 = MSE 0.8 + divergence penalty 50 (8/16 diverged)" in text
+    assert "val 0.8  (best 0.75 @ 5)" in text  # no penalty: no split
+    assert "6.25 s/step, 0.16 runs/s  ETA 02:05" in text  # not "0 runs/s"
+
+
+def test_penalty_part_uses_the_objectives_weights():
+    losses, bad = np.array([1.0, 100.0, 3.0, 100.0]), np.array([False, True, False, True])
+    assert optimize.training.penalty_part(losses, bad) == pytest.approx(50.0, rel=1e-12)
+    cvar = optimize.Objective(cvar_fraction=0.5, cvar_weight=0.5)
+    # weights 0.125 + 0.25 on each of the two worst (the diverged ones), 0.125 on the others
+    assert optimize.training.penalty_part(losses, bad, cvar) == pytest.approx(75.0, rel=1e-12)
+    total = float(cvar.aggregate(jnp.asarray(losses)))
+    assert total - optimize.training.penalty_part(losses, bad, cvar) == pytest.approx(0.5)
+
+
+def test_validations_left():
+    count = optimize.training._validations
+    # validate every 10 and at the last step: after step 1 of 25, at 10, 20 and 25
+    assert [count(1, 25, 10), count(10, 25, 10), count(20, 20, 10), count(0, 5, 10)] == [3, 2, 0, 1]
+
+
+def test_cli_tune_without_improvement_says_so_and_writes_the_input(tmp_path, capsys):
+    scenario_file = tmp_path / "scenario.toml"
+    scenario_file.write_text(dump_config(_config()))
+    out = tmp_path / "run"
+    args = ["tune", str(scenario_file), "--steps", "0", "--validation-size", str(B),
+            "--out", str(out), "--no-plots"]
+    assert cli.main(args) == 0
+    captured = capsys.readouterr()
+    assert "no improvement: tuned.toml equals the input" in captured.out
+    assert "tune: validation compiled in " in captured.err
+    tuned, given = load_config(out / "tuned.toml"), _config()
+    assert tuned.pop("name") == f"{NAME}_tuned"
+    given.pop("name")
+    assert tuned == given  # every value the input's, to the bit
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["improved"] is False and summary["best_step"] == 0
+
+
+def test_tune_help_gives_every_default_and_describes_every_option():
+    parser = argparse.ArgumentParser()
+    optimize.cli.register(parser.add_subparsers())
+    tune = parser._subparsers._group_actions[0].choices["tune"]
+    text = " ".join(tune.format_help().split())
+    for action in tune._actions:
+        assert action.help, action.dest  # --cvar-weight had none
+        if action.default not in (None, False, argparse.SUPPRESS) and not action.required:
+            assert f"(default: {action.default})" in text, action.dest
+    assert "(default: 100)" in text and "(default: 0.05)" in text and "(default: 1.0)" in text
