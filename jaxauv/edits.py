@@ -88,6 +88,7 @@ def with_settings(
     position: Any = None,
     attitude: Any = None,
     velocity: Any = None,
+    path: Any = None,
     name: str | None = None,
 ) -> Scenario:
     """``scenario`` with the given settings replaced; the others are kept.
@@ -100,6 +101,8 @@ def with_settings(
             the batch's (B, 3).
         position: initial (x, y, z) [m]; attitude: initial (θ, ψ) [rad], |θ| < π/2;
             velocity: initial (u, v, w, q, r) [m/s, rad/s]; each as one run's or the batch's.
+        path: the path to follow, a callable ``s -> (3,)`` array such as
+            ``jaxauv.CustomPath(fn)`` or ``jaxauv.HelixPath(...)`` (a new kind compiles anew).
         name: the scenario's name.
 
     Raises:
@@ -138,6 +141,10 @@ def with_settings(
             part = _INITIAL[key]
             state = state.at[..., part].set(_checked("initial", key, value, state[..., part]))
         changes["initial_state"] = state
+    if path is not None:
+        if not callable(path):
+            raise TypeError(f"{SOURCE}: path is {path!r}; expected a path, s -> (x, y, z)")
+        changes["path"] = path
     if name is not None:
         validate({"name": name}, source=SOURCE)
         changes["name"] = name

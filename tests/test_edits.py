@@ -125,3 +125,16 @@ def test_gradient_through_with_settings_matches_finite_differences():
         e = jnp.zeros(3).at[i].set(h)
         fd = (loss(kp0 + e) - loss(kp0 - e)) / (2 * h)
         np.testing.assert_allclose(grad[i], fd, rtol=1e-5, atol=1e-12)
+
+
+def test_with_settings_path():
+    base = jaxauv.paper_scenario("ellipse", "pid1", duration=1.0)
+
+    def figure_eight(s):
+        return 40.0 * jnp.sin(0.02 * s), 20.0 * jnp.sin(0.04 * s), 5.0 + 0.0 * s
+
+    got = jaxauv.with_settings(base, path=jaxauv.CustomPath(figure_eight))
+    np.testing.assert_allclose(got.path(jnp.asarray(0.0)), [0.0, 0.0, 5.0])
+    assert got.controller is base.controller
+    with pytest.raises(TypeError, match="expected a path"):
+        jaxauv.with_settings(base, path=[0.0, 1.0])
