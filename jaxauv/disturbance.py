@@ -21,7 +21,8 @@ from jaxauv.params import PlantParams
 
 def plant_masses(plant: PlantParams) -> jax.Array:
     """(m11, m22, m33, m55, m66), the inertia each disturbance channel scales with."""
-    return jnp.stack([plant.m11, plant.m22, plant.m33, plant.m55, plant.m66])
+    # broadcast: in a batch, one mass may vary while the others are shared (lane axis 1)
+    return jnp.stack(jnp.broadcast_arrays(plant.m11, plant.m22, plant.m33, plant.m55, plant.m66))
 
 
 @pytree_dataclass

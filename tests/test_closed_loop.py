@@ -155,3 +155,19 @@ def test_program_size_does_not_grow_with_horizon():
         hlo = jaxauv.simulate.lower(scenario).as_text()
         sizes.append(len(hlo.replace(str(scenario.n_samples), "")))
     assert abs(sizes[0] - sizes[1]) < 200, sizes
+
+
+def test_batch_varying_one_plant_mass_only():
+    """A batch whose members differ in plant.m11 alone (the other masses shared, kept once
+    with a lane axis of 1) runs under the paper disturbance, which scales with every mass,
+    and each member equals its own run."""
+    base = jaxauv.paper_scenario("ellipse", "pid1", duration=1.0)
+    members = [
+        dataclasses.replace(base, plant=dataclasses.replace(base.plant, m11=base.plant.m11 * f))
+        for f in (0.8, 1.25)
+    ]
+    batch = jaxauv.summarize_batch(stack(members))
+    for i, member in enumerate(members):
+        alone = jaxauv.summarize(member)
+        np.testing.assert_allclose(batch.mse[i], alone.mse, rtol=1e-12)
+    assert batch.mse[0] != batch.mse[1]
