@@ -545,11 +545,11 @@ def load_config(
         FileNotFoundError: neither a file nor a shipped scenario (the message lists them).
         ValueError: the file is not TOML, or fails ``validate`` (messages start with the path).
     """
+    source = str(path)  # as given: a shipped scenario's messages start with its name
     path = shipped.resolve(path)
     raw = _read_toml(path)
     if isinstance(raw, dict) and "name" not in raw:
         raw["name"] = pathlib.Path(path).stem
-    source = str(path)
     if isinstance(raw, dict) and (overrides or duration is not None):
         raw = apply_overrides(raw, overrides, duration=duration)
         given = [*(overrides or {}), *(["duration"] if duration is not None else [])]

@@ -51,7 +51,7 @@ def test_load_scenario_overrides_are_checked_like_the_file(overrides, message):
     with pytest.raises(ValueError) as info:
         jaxauv.load_scenario("tanh_pid1", overrides=overrides)
     text = str(info.value)
-    assert message in text and "tanh_pid1.toml with " in text and "\n" not in text
+    assert message in text and text.startswith("tanh_pid1 with ") and "\n" not in text
 
 
 def test_apply_overrides_dotted_and_nested():
