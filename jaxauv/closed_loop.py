@@ -116,12 +116,9 @@ def rk4_hold(scenario: Scenario, tau, held, t, X, s, h, first_rate=None):
     Each stage's rate is a ``jax.checkpoint``: reverse-mode differentiation keeps the stage's
     inputs and recomputes the plant and guidance inside the backward step, instead of storing
     their many intermediates (sines, cosines, products) for every sample. Forward runs are
-    unchanged; ``value_and_grad`` of the exact-centroid loop ran 16% faster at B = 4096.
-    ``prevent_cse=False``, as JAX advises inside a ``scan`` (where this runs): the barriers
-    that keep XLA from merging the recomputation with the forward pass are not needed there.
-    On this CPU backend it makes no difference to the wall time (in-process interleaved A/B,
-    best of 7, B = 4096: the pullback 0.740 s with the barriers, 0.749 s without) and the
-    gradients are the same to the bit, so it is kept as JAX's documented setting for a scan.
+    unchanged. ``prevent_cse=False``, as JAX advises inside a ``scan`` (where this runs): the
+    barriers that keep XLA from merging the recomputation with the forward pass are not needed
+    there, and the gradients are the same to the bit.
     """
     f = jax.checkpoint(functools.partial(_state_rate, scenario, tau, held), prevent_cse=False)
     k1 = first_rate if first_rate is not None else f(t, X, s)
