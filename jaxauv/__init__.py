@@ -22,6 +22,7 @@ from jaxauv.disturbance import GaussMarkovCurrent as GaussMarkovCurrent
 from jaxauv.disturbance import NoDisturbance as NoDisturbance
 from jaxauv.disturbance import PaperDisturbance as PaperDisturbance
 from jaxauv.disturbance import SumDisturbance as SumDisturbance
+from jaxauv.edits import with_settings as with_settings
 from jaxauv.guidance import GuidanceParams as GuidanceParams
 from jaxauv.monte_carlo import MonteCarloResult as MonteCarloResult
 from jaxauv.monte_carlo import montecarlo as montecarlo
@@ -32,6 +33,7 @@ from jaxauv.paths import EllipsePath as EllipsePath
 from jaxauv.paths import HelixPath as HelixPath
 from jaxauv.paths import LinePath as LinePath
 from jaxauv.paths import TanhPath as TanhPath
+from jaxauv.precision import Float32Warning as Float32Warning
 from jaxauv.scenario import Scenario as Scenario
 from jaxauv.scenario import build_scenario as build_scenario
 from jaxauv.scenario import paper_scenario as paper_scenario
