@@ -18,6 +18,7 @@ import numbers
 import os
 import pathlib
 import re
+import stat
 from typing import Any
 
 import numpy as np
@@ -52,6 +53,24 @@ from jaxauv.scenario import (
 
 MODEL_NAMES = ("nominal", *CASE_FACTORS)
 MIN_FUZZY_RESOLUTION = 3
+# Bounds on sizes, checked before anything is built or compiled (each message gives the
+# estimate it is checked against).
+# A scenario file is a page of text: a tuned file with a 7-set rule table is ~30 kB.
+MAX_FILE_BYTES = 1 << 20
+# Arrays, inline tables and tables nested deeper than this are refused (a scenario file needs 4).
+MAX_NESTING = 32
+# One run's recorded trajectory (``closed_loop.Trajectory``): t, state (10), s, error (3),
+# tau (3), gains (9) per sample, float64.
+TRAJECTORY_VALUES_PER_SAMPLE = 27
+TRAJECTORY_BYTES_PER_SAMPLE = 8 * TRAJECTORY_VALUES_PER_SAMPLE
+MAX_TRAJECTORY_BYTES = 2 << 30
+MAX_SAMPLES = MAX_TRAJECTORY_BYTES // TRAJECTORY_BYTES_PER_SAMPLE
+# The RK4 substeps are unrolled in the compiled loop body: compile time grows with each.
+MAX_SUBSTEPS = 100
+# The discrete centroid samples each output's aggregated set at ``resolution`` points for every
+# rule: 3 outputs x sets^2 rules x resolution values per evaluation.
+MAX_FUZZY_RESOLUTION = 10_001
+MAX_FUZZY_WORKING_BYTES = 3 * 7 * 7 * MAX_FUZZY_RESOLUTION * 8
 # Relative tolerance on duration / control_period being a whole number: float division of a
 # duration written as n*T is off by a few ulps, a real mismatch by far more.
 WHOLE_SAMPLES_RTOL = 1e-9
@@ -106,23 +125,37 @@ def _is_number(value: Any) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
-def _number(checks: _Checks, key: str, value: Any, bound: str = "") -> float | _Bad:
-    """A finite real number, optionally with ``bound`` in ("> 0", ">= 0")."""
+def _number(
+    checks: _Checks, key: str, value: Any, bound: str = "", why: str = ""
+) -> float | _Bad:
+    """A finite real number, optionally with ``bound`` in ("> 0", ">= 0") (``why``: the
+    reason for the bound, for the message)."""
     if not _is_number(value):
         checks.fail(f"{key} is {_show(value)}; expected a number")
         return _BAD
-    x = float(value)
+    try:
+        x = float(value)
+    except OverflowError:  # an integer beyond the float range
+        x = math.inf
     if not math.isfinite(x):
-        checks.fail(f"{key} is {x!r}; expected a finite number")
+        checks.fail(f"{key} is {_show(value)}; expected a finite number")
         return _BAD
     if (bound == "> 0" and not x > 0) or (bound == ">= 0" and not x >= 0):
-        checks.fail(f"{key} is {x!r}; expected a number {bound}")
+        reason = f" ({why})" if why else ""
+        checks.fail(f"{key} is {x!r}; expected a number {bound}{reason}")
         return _BAD
     return x
 
 
-def _integer(checks: _Checks, key: str, value: Any, minimum: int, what: str) -> int | _Bad:
-    if not isinstance(value, numbers.Integral) or isinstance(value, bool) or value < minimum:
+def _integer(
+    checks: _Checks, key: str, value: Any, minimum: int, what: str, maximum: int | None = None
+) -> int | _Bad:
+    if (
+        not isinstance(value, numbers.Integral)
+        or isinstance(value, bool)
+        or value < minimum
+        or (maximum is not None and value > maximum)
+    ):
         checks.fail(f"{key} is {_show(value)}; expected {what}")
         return _BAD
     return int(value)
@@ -136,8 +169,16 @@ def _choice(checks: _Checks, key: str, value: Any, allowed: tuple[str, ...]) -> 
     return value
 
 
-def _vector(checks: _Checks, key: str, value: Any, labels: tuple[str, ...]) -> list | _Bad:
-    """A list of ``len(labels)`` finite numbers; ``labels`` name the entries in messages."""
+def _vector(
+    checks: _Checks,
+    key: str,
+    value: Any,
+    labels: tuple[str, ...],
+    bound: str = "",
+    why: str = "",
+) -> list | _Bad:
+    """A list of ``len(labels)`` finite numbers (each with ``bound``, as ``_number``);
+    ``labels`` name the entries in messages."""
     n, names = len(labels), ", ".join(labels)
     if not isinstance(value, list):
         checks.fail(f"{key} is {_show(value)}; expected a list of {n} numbers ({names})")
@@ -145,12 +186,18 @@ def _vector(checks: _Checks, key: str, value: Any, labels: tuple[str, ...]) -> l
     if len(value) != n:
         checks.fail(f"{key} has {len(value)} entries; expected {n} ({names}); got {_show(value)}")
         return _BAD
-    out = [_number(checks, f"{key}[{i}]", v) for i, v in enumerate(value)]
+    out = [_number(checks, f"{key}[{i}]", v, bound, why) for i, v in enumerate(value)]
     return _BAD if any(x is _BAD for x in out) else out
 
 
 def _matrix(
-    checks: _Checks, key: str, value: Any, rows: tuple[str, ...], cols: tuple[str, ...]
+    checks: _Checks,
+    key: str,
+    value: Any,
+    rows: tuple[str, ...],
+    cols: tuple[str, ...],
+    bound: str = "",
+    why: str = "",
 ) -> list | _Bad:
     """A list of ``len(rows)`` lists of ``len(cols)`` finite numbers."""
     shape = f"{len(rows)} rows ({', '.join(rows)}) of {len(cols)} numbers ({', '.join(cols)})"
@@ -160,7 +207,7 @@ def _matrix(
     if len(value) != len(rows):
         checks.fail(f"{key} has {len(value)} rows; expected {shape}; got {_show(value)}")
         return _BAD
-    out = [_vector(checks, f"{key}[{i}]", row, cols) for i, row in enumerate(value)]
+    out = [_vector(checks, f"{key}[{i}]", row, cols, bound, why) for i, row in enumerate(value)]
     return _BAD if any(x is _BAD for x in out) else out
 
 
@@ -279,10 +326,20 @@ def _check_values(checks: _Checks, c: dict) -> dict:
 
     duration = out["duration"] = _number(checks, "duration", c["duration"], "> 0")
     period = out["control_period"] = _number(checks, "control_period", c["control_period"], "> 0")
-    out["substeps"] = _integer(checks, "substeps", c["substeps"], 1, "a positive integer")
+    out["substeps"] = _integer(
+        checks,
+        "substeps",
+        c["substeps"],
+        1,
+        f"a positive integer <= {MAX_SUBSTEPS} (the RK4 substeps are unrolled in the compiled "
+        "loop, so compile time and program size grow with each)",
+        MAX_SUBSTEPS,
+    )
     if duration is not _BAD and period is not _BAD:
         n = duration / period
-        if abs(n - round(n)) > WHOLE_SAMPLES_RTOL * n:
+        if n > MAX_SAMPLES:
+            checks.fail(samples_problem("duration", duration, period))
+        elif abs(n - round(n)) > WHOLE_SAMPLES_RTOL * n:
             whole = float(f"{max(round(n), 1) * period:.12g}")  # drop the division's ulps
             checks.fail(
                 f"duration is {duration!r} s, which is {n:.6g} control periods of {period!r} s; "
@@ -318,26 +375,39 @@ def _check_values(checks: _Checks, c: dict) -> dict:
     out["initial"]["s"] = _number(checks, "initial.s", init["s"])
 
     for key, value in c["guidance"].items():
-        bound = "> 0" if key in ("speed", "delta_y", "delta_z") else ""
-        out["guidance"][key] = _number(checks, f"guidance.{key}", value, bound)
+        # SPEC §3: with kx, ky, kz <= 0 the law drives the virtual point and the line of sight
+        # away from the path instead of towards it.
+        why = "the LOS law converges only for positive gains" if key in "kx ky kz" else ""
+        out["guidance"][key] = _number(checks, f"guidance.{key}", value, "> 0", why)
 
     ctrl, octrl = c["controller"], out["controller"]
     _choice(checks, "controller.kind", ctrl["kind"], CONTROLLER_KINDS)
     octrl["model"] = _parameters(checks, "controller.model", ctrl["model"])
     channels = tuple(_CHANNELS.split(", "))
+    # SPEC §4: the PID laws feed back -k·e; a negative gain is positive feedback. Zero is a
+    # legal choice (a PD or PI controller); so is a zero fuzzy scale (no scheduling).
+    pid_why = "a negative PID gain is positive feedback"
     for key in ("kp0", "ki0", "kd0"):
-        octrl[key] = _vector(checks, f"controller.{key}", ctrl[key], channels)
+        octrl[key] = _vector(checks, f"controller.{key}", ctrl[key], channels, ">= 0", pid_why)
+    scale_why = "a negative scale turns the fuzzy table upside down"
     octrl["input_scale"] = _matrix(
-        checks, "controller.input_scale", ctrl["input_scale"], channels, ("g_e", "g_ec")
+        checks, "controller.input_scale", ctrl["input_scale"], channels, ("g_e", "g_ec"),
+        ">= 0", scale_why,
     )
     octrl["output_scale"] = _matrix(
-        checks, "controller.output_scale", ctrl["output_scale"], channels, ("h_p", "h_i", "h_d")
+        checks, "controller.output_scale", ctrl["output_scale"], channels, ("h_p", "h_i", "h_d"),
+        ">= 0", scale_why,
     )
+    # SPEC §4, eqs. 25-26: the backstepping's Lyapunov argument needs every gain positive.
+    bs_why = "the backstepping law is stable only for positive gains"
     bs = ctrl["backstepping"]
     for key in ("c_theta", "c_psi"):
-        octrl["backstepping"][key] = _number(checks, f"controller.backstepping.{key}", bs[key])
+        octrl["backstepping"][key] = _number(
+            checks, f"controller.backstepping.{key}", bs[key], "> 0", bs_why
+        )
     octrl["backstepping"]["k"] = _vector(
-        checks, "controller.backstepping.k", bs["k"], ("k1", "k2", "k3", "k4", "k5")
+        checks, "controller.backstepping.k", bs["k"], ("k1", "k2", "k3", "k4", "k5"), "> 0",
+        bs_why,
     )
 
     fz = c["fuzzy"]
@@ -354,7 +424,11 @@ def _check_values(checks: _Checks, c: dict) -> dict:
         "fuzzy.resolution",
         fz["resolution"],
         MIN_FUZZY_RESOLUTION,
-        f"an integer >= {MIN_FUZZY_RESOLUTION}",
+        f"an integer >= {MIN_FUZZY_RESOLUTION} and <= {MAX_FUZZY_RESOLUTION} (each evaluation "
+        f"samples the 3 outputs' sets of all 49 rules at that many points: "
+        f"{_bytes(3 * 49 * 8 * fz['resolution']) if _is_number(fz['resolution']) else ''} "
+        f"a realisation at this value, {_bytes(MAX_FUZZY_WORKING_BYTES)} at the limit)",
+        MAX_FUZZY_RESOLUTION,
     )
     if any(k in fz for k in FUZZY_PARAMETER_KEYS) and "sets" in out["fuzzy"]:
         if isinstance(out["fuzzy"]["sets"], int) and out["fuzzy"]["sets"] in (5, 7):
@@ -372,7 +446,100 @@ def _check_values(checks: _Checks, c: dict) -> dict:
         checks.fail(f"disturbance.window is {window!r}; expected t_on <= t_off")
     for key in ("amplitude", "omega", "phase"):
         od[key] = _number(checks, f"disturbance.{key}", d[key])
+    if not checks.problems:
+        _check_path_tangent(checks, out)
     return out
+
+
+# Points of the path at which the tangent is checked, over the parameter range a run can reach.
+TANGENT_CHECK_POINTS = 2001
+# A tangent this close to vertical, relative to its length, has no azimuth to speak of.
+VERTICAL_TOLERANCE = 1e-9
+
+
+def _check_path_tangent(checks: _Checks, c: dict) -> None:
+    """The guidance needs ||p'(s)|| > 0 and a non-vertical tangent (SPEC §2-3: ψp = atan2(y',
+    x') and ṡ divides by ||p'||), checked numerically on the path (its tangent from
+    ``jax.jvp``, as the loop takes it) at ``TANGENT_CHECK_POINTS`` values of s from
+    initial.s - 1 to the farthest a virtual point moving at the desired speed, on a path of
+    unit speed, gets in the run, and at least one revolution of the periodic paths."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxauv.paths import point_and_tangent
+
+    config = dict(c["path"])
+    kind = config.pop("kind")
+    with jax.ensure_compile_time_eval():
+        path = PATH_KINDS[kind](**{k: jnp.asarray(np.asarray(v, float)) for k, v in config.items()})
+        reach = c["guidance"]["speed"] * c["duration"]
+        rate = abs(float(config.get("rate", 0.0)))
+        turn = 2 * math.pi / rate if rate > 0 else 0.0
+        s0 = float(c["initial"]["s"])
+        s = jnp.linspace(s0 - 1.0, s0 + max(reach, turn, 1.0), TANGENT_CHECK_POINTS)
+        _, tangent = jax.vmap(lambda si: point_and_tangent(path, si))(s)
+        tangent = np.asarray(tangent, dtype=float).T  # (3, points)
+    norm = np.linalg.norm(tangent, axis=0)
+    horizontal = np.hypot(tangent[0], tangent[1])
+    given = ", ".join(f"{k} = {v!r}" for k, v in config.items())
+    if not np.all(np.isfinite(tangent)):
+        i = int(np.argmin(np.all(np.isfinite(tangent), axis=0)))
+        checks.fail(
+            f"path ({kind!r}: {given}) has a non-finite tangent p'(s) at s = {float(s[i]):.6g}; "
+            "expected a path whose numbers stay finite"
+        )
+    elif not np.all(norm > 0):
+        i = int(np.argmin(norm))
+        checks.fail(
+            f"path ({kind!r}: {given}) has a zero tangent p'(s) at s = {float(s[i]):.6g} (a "
+            "point, not a path); the guidance needs ||p'(s)|| > 0"
+        )
+    elif not np.all(horizontal > VERTICAL_TOLERANCE * norm):
+        i = int(np.argmin(horizontal / norm))
+        shown = ", ".join(f"{x:.3g}" for x in tangent[:, i])
+        checks.fail(
+            f"path ({kind!r}: {given}) has a vertical tangent p'(s) = ({shown}) at s = "
+            f"{float(s[i]):.6g}; the guidance needs a tangent with a horizontal part (the path "
+            "azimuth atan2(y', x') is undefined on a vertical one)"
+        )
+
+
+def _bytes(n: float) -> str:
+    """A byte count for a message: ``"2.0 GiB"``."""
+    for unit, size in (("PiB", 2**50), ("TiB", 2**40), ("GiB", 2**30), ("MiB", 2**20)):
+        if n >= size:
+            return f"{n / size:.3g} {unit}"
+    return f"{n / 1024:.3g} KiB" if n >= 1024 else f"{int(n)} bytes"
+
+
+def samples_problem(key: str, duration: float, period: float) -> str:
+    """The message for a horizon over ``MAX_SAMPLES``: its samples and trajectory memory."""
+    n = duration / period
+    longest = float(f"{MAX_SAMPLES * period:.6g}")
+    return (
+        f"{key} is {duration!r} s, {n:.3g} samples of {period!r} s, whose trajectory would take "
+        f"{_bytes(n * TRAJECTORY_BYTES_PER_SAMPLE)} ({TRAJECTORY_VALUES_PER_SAMPLE} float64 "
+        f"values a sample); expected at most {_bytes(MAX_TRAJECTORY_BYTES)}: {key} <= "
+        f"{longest!r} s at this control period"
+    )
+
+
+def check_samples(key: str, duration: float, period: float) -> None:
+    """Raise ``ValueError`` naming ``key`` if ``duration / period`` exceeds ``MAX_SAMPLES``."""
+    if duration / period > MAX_SAMPLES:
+        raise ValueError(samples_problem(key, duration, period))
+
+
+def _booleans(value: Any, where: str = "") -> list[str]:
+    """The index paths (``"[0][1]"``) of booleans in a nested list, iteratively."""
+    found, stack = [], [(value, where)]
+    while stack and len(found) < 1:
+        item, at = stack.pop()
+        if isinstance(item, bool):
+            found.append(at)
+        elif isinstance(item, (list, tuple)):
+            stack.extend((v, f"{at}[{i}]") for i, v in reversed(list(enumerate(item))))
+    return found
 
 
 _FUZZY_INPUTS = ("e", "ec")
@@ -432,7 +599,13 @@ def _check_fuzzy_parameters(checks: _Checks, fz: dict, out: dict) -> None:
         except (TypeError, ValueError):
             checks.fail(f"fuzzy.rules is {_show(fz['rules'])}; expected {what}")
             return
-        if _is_number(fz["rules"]) or rules.shape != expected:
+        booleans = _booleans(fz["rules"])
+        if booleans:
+            checks.fail(
+                f"fuzzy.rules{booleans[0]} is a boolean; expected {what} (booleans are not "
+                f"numbers in a scenario file)"
+            )
+        elif _is_number(fz["rules"]) or rules.shape != expected:
             checks.fail(f"fuzzy.rules has shape {rules.shape}; expected {what}")
         elif not (np.all(np.isfinite(rules)) and np.all((rules >= 0) & (rules <= 1))):
             checks.fail(f"fuzzy.rules has entries outside [0, 1]; expected {what}")
@@ -457,6 +630,11 @@ def validate(config: dict, source: str = "<scenario>") -> dict:
         ValueError: naming each offending dotted key, its value and what was expected.
     """
     checks = _Checks()
+    if _table_depth(config) > MAX_NESTING:
+        raise ValueError(
+            f"{source}: the configuration nests tables and arrays more than {MAX_NESTING} deep; "
+            f"expected at most {MAX_NESTING} (a scenario needs 6)"
+        )
     config = _to_plain(config)
     if not isinstance(config, dict):
         raise ValueError(f"{source}: the configuration is {_show(config)}; expected a table")
@@ -478,20 +656,129 @@ def validate(config: dict, source: str = "<scenario>") -> dict:
 # Reading
 
 
-def _read_toml(path: str | os.PathLike) -> dict:
-    p = pathlib.Path(path)
+_FILE_KINDS = (
+    (stat.S_ISDIR, "a directory"),
+    (stat.S_ISFIFO, "a named pipe (FIFO)"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISSOCK, "a socket"),
+)
+
+
+def _kind_of(mode: int) -> str:
+    return next((what for test, what in _FILE_KINDS if test(mode)), "not a regular file")
+
+
+def _read_bounded(p: pathlib.Path) -> bytes:
+    """The bytes of regular file ``p``, at most ``MAX_FILE_BYTES``; never blocks on a FIFO or
+    a device: those are refused from ``stat`` before they are opened."""
     try:
-        data = p.read_bytes()
+        before = os.stat(p)
     except FileNotFoundError:
         raise FileNotFoundError(f"{p}: no such scenario file") from None
-    except IsADirectoryError:
-        raise ValueError(f"{p}: is a directory; expected a scenario file (.toml)") from None
+    if not stat.S_ISREG(before.st_mode):
+        raise ValueError(
+            f"{p}: is {_kind_of(before.st_mode)}; expected a scenario file (a regular .toml file)"
+        )
+    limit = f"expected a scenario file of at most {_bytes(MAX_FILE_BYTES)}"
+    if before.st_size > MAX_FILE_BYTES:
+        raise ValueError(f"{p}: is {_bytes(before.st_size)}; {limit}")
+    # O_NONBLOCK: should the path have become a FIFO since stat, open must not wait for a writer.
+    fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    with os.fdopen(fd, "rb") as f:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise ValueError(f"{p}: is not a regular file; expected a scenario file (.toml)")
+        data = f.read(MAX_FILE_BYTES + 1)
+    if len(data) > MAX_FILE_BYTES:
+        raise ValueError(f"{p}: is over {_bytes(MAX_FILE_BYTES)}; {limit}")
+    return data
+
+
+_STRING_DELIMITERS = ('"""', "'''", '"', "'")
+
+
+def _bracket_depth(text: str) -> tuple[int, int]:
+    """The deepest nesting of arrays and inline tables in TOML ``text`` and its line, outside
+    strings and comments; a linear scan, so it bounds what the recursive parser would face."""
+    depth = deepest = line = where = 0
+    i, n = 0, len(text)
+    while i < n:
+        ch = text[i]
+        if ch == "\n":
+            line += 1
+        elif ch == "#":
+            end = text.find("\n", i)
+            i = n if end < 0 else end
+            continue
+        elif ch in "\"'":
+            quote = next(q for q in _STRING_DELIMITERS if text.startswith(q, i))
+            j = i + len(quote)
+            while j < n and not text.startswith(quote, j):
+                if text[j] == "\\" and quote[0] == '"':
+                    j += 1
+                elif text[j] == "\n" and len(quote) == 1:
+                    break  # an unterminated string: the parser will say so
+                j += 1
+            line += text.count("\n", i, j)
+            i = j + len(quote)
+            continue
+        elif ch in "[{":
+            depth += 1
+            if depth > deepest:
+                deepest, where = depth, line + 1
+        elif ch in "]}":
+            depth = max(0, depth - 1)
+        i += 1
+    return deepest, where
+
+
+def _table_depth(value: Any) -> int:
+    """How deeply tables and arrays nest in ``value``, iteratively (no recursion limit)."""
+    deepest, stack = 0, [(value, 0)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, dict):
+            children = item.values()
+        elif isinstance(item, (list, tuple)):
+            children = item
+        else:
+            continue
+        deepest = max(deepest, depth + 1)
+        if deepest > MAX_NESTING:
+            break
+        stack.extend((v, depth + 1) for v in children)
+    return deepest
+
+
+def _read_toml(path: str | os.PathLike) -> dict:
+    p = pathlib.Path(path)
+    data = _read_bounded(p)
     try:
-        return tomllib.loads(data.decode("utf-8"))
+        text = data.decode("utf-8")
     except UnicodeDecodeError as err:
         raise ValueError(f"{p}: not UTF-8 text ({err.reason} at byte {err.start})") from None
+    depth, line = _bracket_depth(text)
+    if depth > MAX_NESTING:
+        raise ValueError(
+            f"{p}: arrays or inline tables nest {depth} deep (line {line}); expected at most "
+            f"{MAX_NESTING}"
+        )
+    try:
+        raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
-        raise ValueError(f"{p}: not valid TOML: {err}") from None
+        raise ValueError(f"{p}: not valid TOML: {_one_line_text(str(err))}") from None
+    except RecursionError:  # the scan above bounds what recursion the parser needs; belt too
+        raise ValueError(f"{p}: nested too deeply; expected at most {MAX_NESTING}") from None
+    if _table_depth(raw) > MAX_NESTING:
+        raise ValueError(
+            f"{p}: tables and arrays (dotted keys, headers) nest more than {MAX_NESTING} deep; "
+            f"expected at most {MAX_NESTING} (a scenario file needs 6)"
+        )
+    return raw
+
+
+def _one_line_text(text: str) -> str:
+    return " ".join(text.split())
 
 
 def load_config(path: str | os.PathLike) -> dict:

@@ -325,6 +325,7 @@ def test_save_scenario_refuses_before_writing(tmp_path):
 finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False, allow_infinity=False)
 positive = st.floats(min_value=1e-6, max_value=1e6, allow_nan=False, allow_infinity=False)
 number = st.one_of(finite, st.integers(-1000, 1000))
+non_negative = st.one_of(st.floats(0.0, 1e6), st.integers(0, 1000))
 
 
 def vec(n, elements=number):
@@ -350,8 +351,14 @@ def paths(draw):
         if draw(st.booleans()):
             if key == "start":
                 path[key] = draw(vec(3))
-            elif key == "direction":
-                path[key] = draw(vec(3, finite).filter(any))
+            elif key == "direction":  # the guidance needs a tangent with a horizontal part
+                path[key] = draw(
+                    vec(3, finite).filter(lambda v: math.hypot(v[0], v[1]) > 1e-6 * abs(v[2]))
+                )
+            elif kind in ("ellipse", "helix") and key in ("radius", "rate"):
+                path[key] = draw(st.sampled_from([-1, 1])) * draw(st.floats(0.01, 1e3))
+            elif key in ("depth_amplitude", "climb"):
+                path[key] = draw(st.floats(-100.0, 100.0))
             else:
                 path[key] = draw(number)
     return path
@@ -387,17 +394,18 @@ def configs(draw):
             s=number,
         ),
         "guidance": optional_table(
-            speed=positive, kx=number, ky=number, kz=number, delta_y=positive, delta_z=positive
+            speed=positive, kx=positive, ky=positive, kz=positive, delta_y=positive,
+            delta_z=positive,
         ),
         "controller": optional_table(
             kind=st.sampled_from(["pid", "fuzzy_pid", "backstepping"]),
             model=parameters(),
-            kp0=vec(3),
-            ki0=vec(3),
-            kd0=vec(3),
-            input_scale=st.lists(vec(2), min_size=3, max_size=3),
-            output_scale=st.lists(vec(3), min_size=3, max_size=3),
-            backstepping=optional_table(c_theta=number, c_psi=number, k=vec(5)),
+            kp0=vec(3, non_negative),
+            ki0=vec(3, non_negative),
+            kd0=vec(3, non_negative),
+            input_scale=st.lists(vec(2, non_negative), min_size=3, max_size=3),
+            output_scale=st.lists(vec(3, non_negative), min_size=3, max_size=3),
+            backstepping=optional_table(c_theta=positive, c_psi=positive, k=vec(5, positive)),
         ),
         "fuzzy": optional_table(
             family=st.sampled_from(["triangular", "gaussian"]),
