@@ -73,8 +73,38 @@ SPEED_NAMES = ("u", "v", "w", "q", "r", "U")
 SETTLED_FRACTION = 0.1
 
 
+OUTPUT_ERROR = 1  # the exit status when an output cannot be written (full disk, permissions)
+
+
 class CommandError(Exception):
     """A user's mistake (missing or bad file, bad option): one line on stderr, exit status 2."""
+
+
+def start_outputs(path: str | pathlib.Path, command: str, settings: dict):
+    """``jaxauv.outputs.RunOutputs`` for ``path``, made before anything runs: the directory is
+    created and checked, a half-done commit of a killed run finished and stale temporaries
+    deleted.
+
+    Raises:
+        CommandError: the directory cannot be written, or holds another command's run.
+    """
+    from jaxauv import outputs
+
+    try:
+        return outputs.RunOutputs(path, command, settings)
+    except OSError as err:  # OutputError (cannot write) or FileExistsError (another command's)
+        raise CommandError(err.strerror or str(err)) from None
+
+
+class OutputFailure(CommandError):
+    """An output could not be written (full disk, permissions): one line, exit status 1."""
+
+    exit_status = OUTPUT_ERROR
+
+
+def output_failure(err: OSError, out) -> OutputFailure:
+    """The one-line error of a failed write of a run's outputs into ``out``."""
+    return OutputFailure(f"{err.strerror or err}; {out} keeps the outputs of its earlier run")
 
 
 def _one_line(message: str) -> str:
@@ -127,9 +157,12 @@ def prepare_output_dir(path: str | pathlib.Path) -> pathlib.Path:
     Raises:
         CommandError: it cannot be created or written.
     """
+    from jaxauv import outputs
+
     out = pathlib.Path(path)
     try:
         out.mkdir(parents=True, exist_ok=True)
+        outputs.recover(out)
         with tempfile.NamedTemporaryFile(dir=out, prefix=".jaxauv-write-check-"):
             pass
     except OSError as err:
@@ -157,30 +190,38 @@ def run_metrics(scenario, trajectory, compile_time: float, run_time: float) -> d
     n = int(trajectory.t.shape[0])
     diverged = bool(trajectory.status.diverged)
     first_bad = int(trajectory.status.first_bad)
+    with np.errstate(over="ignore", invalid="ignore"):
+        error_norm = np.linalg.norm(np.asarray(trajectory.error), axis=-1)
+        squared = np.sum(np.asarray(trajectory.error, dtype=float) ** 2, axis=-1)
+    if not diverged and not np.all(np.isfinite(squared)):
+        # The state stayed finite but the error overflowed (a start at 1e300 m, say): the
+        # metrics are undefined, so the run counts as diverged from that sample.
+        diverged, first_bad = True, int(np.argmin(np.isfinite(squared)))
     n_valid = min(max(first_bad, 1), n) if diverged else n
 
-    error_norm = np.linalg.norm(np.asarray(trajectory.error), axis=-1)
     state = np.asarray(trajectory.state)[:n_valid]
     velocity = np.concatenate(
         [state[:, 5:10], np.linalg.norm(state[:, 5:8], axis=-1, keepdims=True)], axis=-1
     )
     settled = velocity[-max(1, math.ceil(SETTLED_FRACTION * n_valid)) :]
+    with np.errstate(over="ignore", invalid="ignore"):
+        mse, mae = metrics.mse(trajectory), metrics.mae(trajectory)
     return {
         "name": scenario.name,
         "duration": n * T,
         "control_period": T,
         "n_samples": n,
-        "mse": _finite_or_none(metrics.mse(trajectory)),
-        "mae": _finite_or_none(metrics.mae(trajectory)),
+        "mse": None if diverged else _finite_or_none(mse),
+        "mae": None if diverged else _finite_or_none(mae),
         "max_error": None if diverged else _finite_or_none(error_norm.max()),
         "diverged": diverged,
         "first_bad_sample": first_bad if diverged else None,
         "first_bad_time": first_bad * T if diverged else None,
         "compile_time": compile_time,
         "run_time": run_time,
-        "final_speeds": dict(zip(SPEED_NAMES, map(float, velocity[-1]), strict=True)),
+        "final_speeds": dict(zip(SPEED_NAMES, map(_finite_or_none, velocity[-1]), strict=True)),
         "mean_speeds_last_10_percent": dict(
-            zip(SPEED_NAMES, map(float, settled.mean(axis=0)), strict=True)
+            zip(SPEED_NAMES, map(_finite_or_none, settled.mean(axis=0)), strict=True)
         ),
         "units": {
             "mse": "m^2", "mae": "m", "max_error": "m", "duration": "s", "control_period": "s",
@@ -206,9 +247,10 @@ def timed_simulate(scenario):
     return jax.tree_util.tree_map(np.asarray, trajectory), compiled_at - start, done - compiled_at
 
 
-def write_figures(out: pathlib.Path, scenario, runs) -> list[pathlib.Path]:
-    """The six standard figures of ``runs`` (``(label, trajectory)`` pairs) into ``out``."""
-    from jaxauv import plots
+def write_figures(out, scenario, runs) -> list[pathlib.Path]:
+    """The six standard figures of ``runs`` (``(label, trajectory)`` pairs) into ``out``, a
+    directory or a ``jaxauv.outputs.RunOutputs``; each file written atomically."""
+    from jaxauv import outputs, plots
 
     windows = plots.disturbance_windows(scenario)
     figures = {
@@ -221,9 +263,11 @@ def write_figures(out: pathlib.Path, scenario, runs) -> list[pathlib.Path]:
     }
     paths = []
     for name in FIGURES:
-        path = out / f"{name}.png"
-        plots.save(figures[name](), path)
-        paths.append(path)
+        fig = figures[name]()
+        if isinstance(out, outputs.RunOutputs):
+            paths.append(out.save_figure(fig, f"{name}.png", plots.DPI))
+        else:
+            paths.append(outputs.save_figure(fig, pathlib.Path(out) / f"{name}.png", plots.DPI))
     return paths
 
 
@@ -235,19 +279,25 @@ def simulate_command(args: argparse.Namespace) -> int:
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise CommandError(f"--duration is {args.duration!r}; expected a number of seconds > 0")
     scenario = load_scenario_file(args.scenario, args.duration)
-    out = prepare_output_dir(args.out)
-
-    trajectory, compile_time, run_time = timed_simulate(scenario)
-    summary = run_metrics(scenario, trajectory, compile_time, run_time)
-
-    np.savez(
-        out / "trajectory.npz",
-        **{name: getattr(trajectory, name) for name in TRAJECTORY_FIELDS},
-        status_diverged=trajectory.status.diverged,
-        status_first_bad=trajectory.status.first_bad,
-    )
-    (out / "metrics.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-    write_figures(out, scenario, [(scenario.name, trajectory)])
+    out = pathlib.Path(args.out)
+    settings = {"scenario": str(args.scenario), "duration": args.duration, "name": scenario.name}
+    with start_outputs(out, "simulate", settings) as run:
+        trajectory, compile_time, run_time = timed_simulate(scenario)
+        summary = run_metrics(scenario, trajectory, compile_time, run_time)
+        try:
+            run.savez(
+                "trajectory.npz",
+                **{name: getattr(trajectory, name) for name in TRAJECTORY_FIELDS},
+                status_diverged=np.asarray(summary["diverged"]),
+                status_first_bad=np.asarray(
+                    summary["first_bad_sample"] if summary["diverged"] else -1
+                ),
+            )
+            run.write_json("metrics.json", summary)
+            write_figures(run, scenario, [(scenario.name, trajectory)])
+            run.commit()
+        except OSError as err:
+            raise output_failure(err, out) from None
 
     print(_summary_text(summary, out))
     return 0
@@ -343,7 +393,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args))
     except CommandError as err:
         print(f"{PROG} {args.command}: error: {_one_line(str(err))}", file=sys.stderr)
-        return USAGE_ERROR
+        return getattr(err, "exit_status", USAGE_ERROR)
     except KeyboardInterrupt:
         print(f"{PROG} {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -99,10 +99,17 @@ def direct():
 def test_simulate_writes_every_output(simulated):
     code, stdout, out = simulated
     assert code == 0
-    expected = {"trajectory.npz", "metrics.json"} | {f"{f}.png" for f in cli.FIGURES}
+    expected = {"trajectory.npz", "metrics.json", "manifest.json"} | {
+        f"{f}.png" for f in cli.FIGURES
+    }
     assert expected == {
-        "trajectory.npz", "metrics.json", "path_3d.png", "path_xy.png", "errors.png",
-        "control_inputs.png", "speeds.png", "gains.png",
+        "trajectory.npz", "metrics.json", "manifest.json", "path_3d.png", "path_xy.png",
+        "errors.png", "control_inputs.png", "speeds.png", "gains.png",
+    }
+    assert {p.name for p in out.iterdir()} == expected  # no temporaries, no staging folder
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["command"] == "simulate" and set(manifest["files"]) == expected - {
+        "manifest.json"
     }
     for name in expected:
         assert (out / name).stat().st_size > 0, name

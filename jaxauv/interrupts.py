@@ -1,0 +1,81 @@
+"""SIGINT and SIGTERM during a long command: a prompt exit, the outputs left consistent.
+
+A Python signal handler runs only when the main thread returns to the interpreter, which it
+does not do for the many seconds XLA may spend compiling; and an exception raised inside JAX's
+machinery can leave its C++ state broken (a segfault at exit). So :func:`exit_on_signal` does
+not raise: the C-level handler writes the signal's number to a pipe
+(``signal.set_wakeup_fd``), a watcher thread reads it at once, writes the command's message
+(what was kept, how to resume) to stderr and ends the process with ``os._exit(128 + signal)``:
+130 for SIGINT, 143 for SIGTERM, whatever the main thread is doing. That is safe because every
+file is written atomically (``jaxauv.outputs``): the process ends with each file old or new,
+and the next start deletes the temporaries.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import sys
+import threading
+from collections.abc import Callable, Iterator
+
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_STOP = 0  # written by the main thread itself to stop the watcher; no signal is 0
+
+
+def _ignore(signum, frame) -> None:
+    """The Python-level handler: nothing (the watcher thread acts)."""
+
+
+@contextlib.contextmanager
+def exit_on_signal(command: str, message: Callable[[], str]) -> Iterator[None]:
+    """Within the block, SIGINT or SIGTERM ends the process within a fraction of a second.
+
+    Args:
+        command: the program's name for the message (``"jaxauv tune"``).
+        message: called at the signal for the rest of the line(s) to print, e.g. the last
+            checkpoint and the command that resumes it; it must not block.
+
+    Only the main thread can install handlers; elsewhere the block runs without them.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    read_fd, write_fd = os.pipe()
+    os.set_blocking(write_fd, False)
+    previous_fd = signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
+    previous = {s: signal.signal(s, _ignore) for s in SIGNALS}
+
+    def watch() -> None:
+        while True:  # other signals with Python handlers write to the pipe too
+            data = os.read(read_fd, 1)
+            signum = data[0] if data else _STOP
+            if signum == _STOP:
+                return
+            if signum in SIGNALS:
+                break
+        name = signal.Signals(signum).name
+        try:
+            text = message()
+        except Exception as err:  # the exit must happen even if the message cannot be made
+            text = f"({type(err).__name__} while describing the state)"
+        line = f"\n{command}: interrupted by {name}; {text}\n"
+        with contextlib.suppress(OSError):
+            os.write(2, line.encode("utf-8", "replace"))
+        os._exit(128 + signum)
+
+    watcher = threading.Thread(target=watch, name="exit-on-signal", daemon=True)
+    watcher.start()
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        signal.set_wakeup_fd(previous_fd)
+        with contextlib.suppress(OSError):
+            os.write(write_fd, bytes([_STOP]))
+        watcher.join(timeout=5)
+        os.close(read_fd)
+        os.close(write_fd)
+        sys.stderr.flush()
