@@ -49,7 +49,6 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.metadata
-import json
 import math
 import pathlib
 import sys

@@ -41,7 +41,6 @@ import collections
 import copy
 import dataclasses
 import functools
-import json
 import math
 import pathlib
 import sys
@@ -56,6 +55,7 @@ from jax.extend.core import Literal
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
+from jaxauv import interrupts
 from jaxauv import uncertainty as unc
 from jaxauv.closed_loop import Status, batch_axes, scan_batch, summary_of
 from jaxauv.metrics import safe_norm
@@ -73,6 +73,7 @@ TRAJECTORY_FIELDS = ("error_norm", "state")
 PERCENTILES = (5, 50, 95)
 
 DEFAULT_MEMORY_BUDGET = 1 << 30  # bytes per chunk
+MAX_MEMORY_BUDGET_MIB = float(1 << 30)  # --memory-budget: 1 PiB, beyond any device
 DEFAULT_MAX_CHUNK = 1024  # realisations; keeps the progress bar moving on long studies
 DEFAULT_TRAJECTORY_POINTS = 500  # downsampled samples kept when ``downsample`` is not given
 # Device memory of one realisation in a chunk, from XLA's memory analysis of the compiled
@@ -279,7 +280,23 @@ def bytes_per_realisation(
     )
     width = {"error_norm": 1, "state": 10}
     buffer_bytes = 2 * 8 * (-(-n // downsample)) * sum(width[f] for f in fields)
-    return int(WORKING_BYTES_PER_REALISATION + SEQUENCE_BYTES_FACTOR * seq_bytes + buffer_bytes)
+    return int(
+        WORKING_BYTES_PER_REALISATION
+        + SEQUENCE_BYTES_FACTOR * seq_bytes
+        + buffer_bytes
+        + _centroid_grid_bytes(base)
+    )
+
+
+def _centroid_grid_bytes(scenario: Scenario) -> int:
+    """Working memory of a discrete centroid finer than the default 101 points: each
+    evaluation holds the 3 outputs' sets of every rule sampled at ``resolution`` points
+    (``WORKING_BYTES_PER_REALISATION`` covers the default)."""
+    system = getattr(scenario.controller, "system", None)
+    if system is None or system.defuzz != "centroid" or system.resolution <= 101:
+        return 0
+    n_sets = np.shape(system.input_centres)[-1]
+    return 3 * n_sets**2 * (system.resolution - 101) * 8
 
 
 def choose_chunk_size(
@@ -478,6 +495,16 @@ def _result(
     n_samples = scenario.n_samples
     T = float(scenario.control_period)
     has_traj = any(f in host for f in TRAJECTORY_FIELDS)
+    # A realisation whose state stayed finite but whose error overflowed (a start at 1e300 m)
+    # has no metrics: it counts as diverged (from its first sample), never as a success.
+    overflowed = ~host["diverged"] & ~np.isfinite(host["mse"])
+    if overflowed.any():
+        host = dict(host)
+        host["diverged"] = host["diverged"] | overflowed
+        host["first_bad"] = np.where(overflowed, 0, host["first_bad"])
+        host["settled"] = host["settled"] & ~overflowed
+        for name in ("mse", "mae", "max_error", "settling_time", "control_effort"):
+            host[name] = np.where(overflowed, np.nan, host[name])
     return MonteCarloResult(
         mse=host["mse"],
         mae=host["mae"],
@@ -501,25 +528,55 @@ def _result(
     )
 
 
-def _options(scenario, n, trajectories, downsample, devices):
-    if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or n < 1:
-        raise ValueError(f"n is {n!r}; expected a positive integer (realisations)")
+def _is_int(x) -> bool:
+    return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
+
+
+def _options(scenario, n, trajectories, downsample, devices, key=None, settle_threshold=1.0):
+    if not _is_int(n) or not 1 <= n <= unc.MAX_N:
+        raise ValueError(f"n is {n!r}; expected an integer in 1 ... {unc.MAX_N} (realisations)")
+    if _is_int(key) and not 0 <= key <= unc.MAX_SEED:
+        raise ValueError(f"key is {key!r}; expected a seed in 0 ... {unc.MAX_SEED} (32 bits)")
+    if isinstance(settle_threshold, bool) or not (
+        isinstance(settle_threshold, (int, float, np.number))
+        and math.isfinite(settle_threshold)
+        and settle_threshold > 0
+    ):
+        raise ValueError(f"settle_threshold is {settle_threshold!r}; expected a number > 0 [m]")
     fields = _trajectory_fields(trajectories)
     if downsample is None:
         downsample = max(1, -(-scenario.n_samples // DEFAULT_TRAJECTORY_POINTS))
-    if not isinstance(downsample, (int, np.integer)) or downsample < 1:
+    if not _is_int(downsample) or downsample < 1:
         raise ValueError(f"downsample is {downsample!r}; expected a positive integer")
     return fields, int(downsample), _mesh(devices)
 
 
 def _checked_chunk(chunk_size, n, n_devices, estimate, memory_budget_bytes):
-    if chunk_size is None:
-        return choose_chunk_size(
-            n, estimate(), n_devices=n_devices, memory_budget_bytes=memory_budget_bytes
+    """The chunk size: ``chunk_size`` (at most n, rounded up to the devices), else the most
+    the budget holds; refused when not even one realisation per device fits the budget."""
+    budget = memory_budget_bytes
+    if isinstance(budget, bool) or not (
+        isinstance(budget, (int, float, np.number)) and math.isfinite(budget) and budget > 0
+    ):
+        raise ValueError(
+            f"memory_budget_bytes is {budget!r}; expected a finite number of bytes > 0"
         )
-    if not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1:
+    if chunk_size is None:
+        per_realisation = estimate()
+        if per_realisation * n_devices > budget:
+            raise ValueError(
+                f"memory budget is {int(budget):,} bytes, but one realisation needs an estimated "
+                f"{per_realisation:,} bytes (bytes_per_realisation) on each of {n_devices} "
+                "device(s); expected a budget of at least "
+                f"{per_realisation * n_devices:,} bytes, or a shorter horizon"
+            )
+        return choose_chunk_size(
+            n, per_realisation, n_devices=n_devices, memory_budget_bytes=int(budget)
+        )
+    if not _is_int(chunk_size) or chunk_size < 1:
         raise ValueError(f"chunk_size is {chunk_size!r}; expected a positive integer")
-    return _round_up(int(chunk_size), n_devices)
+    # More than n would only compute padding.
+    return _round_up(min(int(chunk_size), n), n_devices)
 
 
 def _sampled_chunk_args(scenario, spec, key, settle_threshold, size: int, mesh: Mesh):
@@ -580,7 +637,9 @@ def montecarlo(
     """
     spec = unc.default_uncertainty(scenario) if uncertainty is None else uncertainty
     unc.check_applicable(scenario, spec)
-    fields, downsample, mesh = _options(scenario, n, trajectories, downsample, devices)
+    fields, downsample, mesh = _options(
+        scenario, n, trajectories, downsample, devices, key, settle_threshold
+    )
     n_devices = mesh.devices.size
     size = _checked_chunk(
         chunk_size,
@@ -614,7 +673,9 @@ def run_batch(
     leaves = jax.tree_util.tree_leaves(batch)
     n = int(np.shape(leaves[0])[0])
     first = jax.tree_util.tree_map(lambda x: x[0], batch)
-    fields, downsample, mesh = _options(first, n, trajectories, downsample, devices)
+    fields, downsample, mesh = _options(
+        first, n, trajectories, downsample, devices, None, settle_threshold
+    )
     n_devices = mesh.devices.size
     size = _checked_chunk(
         chunk_size,
@@ -785,8 +846,10 @@ def failure_rate_figure(results: Mapping[str, MonteCarloResult], bins: int = 10)
 
 
 def save_figure(fig, path) -> None:
-    fig.savefig(path, dpi=120, format="png")
-    fig.clear()
+    """Write ``fig`` as PNG (120 dpi) to ``path`` atomically, then release it."""
+    from jaxauv import outputs
+
+    outputs.save_figure(fig, path, dpi=120)
 
 
 # --------------------------------------------------------------------------------------------
@@ -814,7 +877,12 @@ failure_rate.png. Settling time: last time ||e|| > settle_threshold, plus one pe
 
 
 class _UsageError(Exception):
-    """A user's mistake: one line on stderr, exit status 2."""
+    """A user's mistake: one line on stderr, exit status 2 (1 for an output that could not be
+    written)."""
+
+    def __init__(self, message: str, status: int = 2) -> None:
+        super().__init__(message)
+        self.status = status
 
 
 def register(subparsers) -> None:
@@ -969,15 +1037,29 @@ def load_study(path: str | pathlib.Path, duration: float | None = None):
 
 
 def _finite_or_none(x):
+    """JSON has no NaN or infinity: an undefined number is written as null."""
     if isinstance(x, dict):
         return {k: _finite_or_none(v) for k, v in x.items()}
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
+    if isinstance(x, (list, tuple)):
+        return [_finite_or_none(v) for v in x]
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
     return x
 
 
-def write_outputs(out: pathlib.Path, results: Mapping[str, MonteCarloResult], meta: dict) -> None:
-    """``metrics.npz``, ``summary.json`` and the three PNG figures into ``out``."""
+def write_outputs(out, results: Mapping[str, MonteCarloResult], meta: dict) -> None:
+    """``metrics.npz``, ``summary.json`` and the three PNG figures into ``out``: a
+    ``jaxauv.outputs.RunOutputs`` (committed by the caller) or a directory; every file is
+    written atomically."""
+    from jaxauv import outputs
+
+    if not isinstance(out, outputs.RunOutputs):
+        with outputs.RunOutputs(out, COMMAND, {"scenario": meta.get("scenario")}) as run:
+            write_outputs(run, results, meta)
+            run.commit()
+        return
     several = len(results) > 1
     arrays: dict[str, np.ndarray] = {"labels": np.array(list(results))}
     for label, r in results.items():
@@ -994,7 +1076,7 @@ def write_outputs(out: pathlib.Path, results: Mapping[str, MonteCarloResult], me
     first = next(iter(results.values()))
     for name, values in first.draws.items():  # the same realisations for every controller
         arrays[f"draws/{name}"] = np.asarray(values)
-    np.savez(out / "metrics.npz", **arrays)
+    out.savez("metrics.npz", **arrays)
 
     summary = dict(meta)
     summary["controllers"] = {label: r.statistics() for label, r in results.items()}
@@ -1004,11 +1086,11 @@ def write_outputs(out: pathlib.Path, results: Mapping[str, MonteCarloResult], me
         "duration (and not settled) if still outside at the end; 0 if never outside",
         "control_effort": "mean over samples of ||tau||^2",
     }
-    (out / "summary.json").write_text(json.dumps(_finite_or_none(summary), indent=2) + "\n")
+    out.write_json("summary.json", _finite_or_none(summary))
 
-    save_figure(envelope_figure(results), out / "envelope.png")
-    save_figure(mse_histogram_figure(results), out / "mse_histogram.png")
-    save_figure(failure_rate_figure(results), out / "failure_rate.png")
+    out.save_figure(envelope_figure(results), "envelope.png")
+    out.save_figure(mse_histogram_figure(results), "mse_histogram.png")
+    out.save_figure(failure_rate_figure(results), "failure_rate.png")
 
 
 def run_command(args: argparse.Namespace) -> int:
@@ -1021,7 +1103,7 @@ def run_command(args: argparse.Namespace) -> int:
         return _run(args)
     except _UsageError as err:
         print(f"jaxauv {COMMAND}: error: {_one_line(str(err))}", file=sys.stderr)
-        return 2
+        return err.status
     finally:
         jax.config.update("jax_enable_x64", x64)
 
@@ -1059,22 +1141,53 @@ def _run(args: argparse.Namespace) -> int:
     n = args.n if args.n is not None else table.get("n", unc.DEFAULT_N)
     seed = args.seed if args.seed is not None else table.get("seed", unc.DEFAULT_SEED)
     chunk = args.chunk_size if args.chunk_size is not None else table.get("chunk_size")
-    for name, value, minimum in (("--n", n, 1), ("--seed", seed, 0), ("--chunk-size", chunk, 1)):
-        if value is not None and value < minimum:
-            raise _UsageError(f"{name} is {value}; expected an integer >= {minimum}")
-    if not args.memory_budget > 0:
-        raise _UsageError(f"--memory-budget is {args.memory_budget}; expected a number > 0")
     threshold = table.get("settle_threshold", unc.DEFAULT_SETTLE_THRESHOLD)
+    _check_flags(n, seed, chunk, args.memory_budget)
     out = pathlib.Path(args.out)
-    try:
-        if leader:
-            out.mkdir(parents=True, exist_ok=True)
-            (out / ".write-check").write_text("")
-            (out / ".write-check").unlink()
-    except OSError as err:
-        reason = err.strerror or err
-        raise _UsageError(f"cannot write to output directory {out}: {reason}") from None
+    settings = {
+        "scenario": str(args.scenario), "n": n, "seed": seed, "chunk_size": chunk,
+        "memory_budget_mib": args.memory_budget, "duration": args.duration,
+        "float32": bool(args.float32), "montecarlo_table": bool(table),
+    }
+    run = None
+    if leader:
+        from jaxauv import outputs
 
+        try:
+            run = outputs.RunOutputs(out, COMMAND, settings)
+        except OSError as err:
+            raise _UsageError(err.strerror or str(err)) from None
+    try:
+        with interrupts.exit_on_signal(
+            f"jaxauv {COMMAND}", lambda: f"nothing written; {out} keeps its earlier run"
+        ):
+            return _study(args, runs, table, n, seed, chunk, threshold, out, run, leader)
+    finally:
+        if run is not None:
+            run.abort()  # a no-op after the commit
+
+
+def _check_flags(n, seed, chunk, memory_budget) -> None:
+    """The counts and sizes of a study (from flags or the table), before anything runs."""
+    if not 1 <= n <= unc.MAX_N:
+        raise _UsageError(f"--n is {n}; expected an integer in 1 ... {unc.MAX_N} (realisations)")
+    if not 0 <= seed <= unc.MAX_SEED:
+        raise _UsageError(
+            f"--seed is {seed}; expected an integer in 0 ... {unc.MAX_SEED} (32 bits)"
+        )
+    if chunk is not None and chunk < 1:
+        raise _UsageError(
+            f"--chunk-size is {chunk}; expected an integer >= 1 (at most --n is used)"
+        )
+    if not (math.isfinite(memory_budget) and 0 < memory_budget <= MAX_MEMORY_BUDGET_MIB):
+        raise _UsageError(
+            f"--memory-budget is {memory_budget!r}; expected a finite number of MiB in "
+            f"(0, {MAX_MEMORY_BUDGET_MIB}]"
+        )
+
+
+def _study(args, runs, table, n, seed, chunk, threshold, out, run, leader) -> int:
+    """Run a checked study and, on the leader, commit its outputs."""
     try:
         specs = [unc.spec_from_table(table or None, s) for _, s in runs]
         for (_, s), spec in zip(runs, specs, strict=True):
@@ -1087,18 +1200,21 @@ def _run(args: argparse.Namespace) -> int:
     for (label, scenario), spec in zip(runs, specs, strict=True):
         show = leader and not args.quiet
         bar = ProgressBar(f"{label}: " if len(runs) > 1 else "") if show else None
-        results[label] = montecarlo(
-            scenario,
-            n,
-            seed,
-            uncertainty=spec,
-            chunk_size=chunk,
-            memory_budget_bytes=int(args.memory_budget * 2**20),
-            trajectories=True,
-            downsample=table.get("downsample"),
-            settle_threshold=threshold,
-            progress=bar,
-        )
+        try:
+            results[label] = montecarlo(
+                scenario,
+                n,
+                seed,
+                uncertainty=spec,
+                chunk_size=chunk,
+                memory_budget_bytes=int(args.memory_budget * 2**20),
+                trajectories=True,
+                downsample=table.get("downsample"),
+                settle_threshold=threshold,
+                progress=bar,
+            )
+        except ValueError as err:  # a size the budget cannot hold, say
+            raise _UsageError(f"{args.scenario}: {err}") from None
     wall = time.perf_counter() - started
     first = next(iter(results.values()))
     meta = {
@@ -1119,7 +1235,14 @@ def _run(args: argparse.Namespace) -> int:
     }
     if not leader:
         return 0
-    write_outputs(out, results, meta)
+    try:
+        write_outputs(run, results, meta)
+        run.commit()
+    except OSError as err:
+        run.abort()
+        raise _UsageError(
+            f"{err.strerror or err}; {out} keeps the outputs of its earlier run", status=1
+        ) from None
     for label, r in results.items():
         s = r.statistics()
         mse = s["metrics"]["mse"]

@@ -344,9 +344,15 @@ DEFAULT_TABLE: dict[str, Any] = {
     },
 }
 
+# A seed is 32 bits: jax.random.key keeps only the low 32 bits without x64, so larger seeds
+# would alias.
+MAX_SEED = 2**32 - 1
+# Realisations of one study: each keeps its metrics, draws and a downsampled ||e|| on the host.
+MAX_N = 10_000_000
+
 _TOP_KEYS = {
-    "n": "a positive integer (realisations)",
-    "seed": "a non-negative integer",
+    "n": f"a positive integer <= {MAX_N:,} (realisations)",
+    "seed": f"an integer in 0 ... {MAX_SEED} (32 bits)",
     "chunk_size": "a positive integer (realisations per compiled batch)",
     "settle_threshold": "a number > 0 [m]",
     "downsample": "a positive integer (keep every k-th sample of ‖ε‖)",
@@ -384,8 +390,16 @@ def _unknown(problems: _Problems, table: dict, valid, prefix: str) -> None:
             problems.append(f"{prefix}{key} is not a known key; expected one of {', '.join(valid)}")
 
 
-def _check_range(problems: _Problems, key: str, value: Any, lower: float | None = None):
-    """A finite (lo, hi) pair with lo <= hi (and lo >= ``lower``); returns floats or None."""
+def _check_range(
+    problems: _Problems,
+    key: str,
+    value: Any,
+    lower: float | None = None,
+    strict: bool = False,
+    why: str = "",
+):
+    """A finite (lo, hi) pair with lo <= hi and lo >= ``lower`` (lo > ``lower`` if
+    ``strict``; ``why`` says why, in the message); returns floats or None."""
     if (
         not isinstance(value, (list, tuple))
         or len(value) != 2
@@ -400,8 +414,10 @@ def _check_range(problems: _Problems, key: str, value: Any, lower: float | None 
     if lo > hi:
         problems.append(f"{key} is {[lo, hi]!r}; expected lo <= hi")
         return None
-    if lower is not None and lo < lower:
-        problems.append(f"{key} is {[lo, hi]!r}; expected lo >= {lower!r}")
+    if lower is not None and (lo <= lower if strict else lo < lower):
+        reason = f" ({why})" if why else ""
+        problems.append(f"{key} is {[lo, hi]!r}; expected lo {'>' if strict else '>='} "
+                        f"{lower!r}{reason}")
         return None
     return [lo, hi]
 
@@ -439,7 +455,7 @@ def validate_montecarlo(table: dict, source: str = "<scenario>") -> dict:
     ``settle_threshold`` (> 0 m), ``downsample`` (int ≥ 1), and the model tables
     ``disturbance`` (ranges ``amplitude, omega, phase, onset, duration, scale``; onset,
     duration, scale ≥ 0), ``current`` (``time_constant`` > 0 s, ``intensity`` ≥ 0, a number or
-    5 per axis; both required), ``model_error`` (``range`` of factors ≥ 0, ``per_parameter``
+    5 per axis; both required), ``model_error`` (``range`` of factors > 0, ``per_parameter``
     bool), ``initial`` (``spread`` ≥ 0, 10 per state component; ``distribution`` "uniform" |
     "normal"), and ``compare``: an array of tables, each a ``label`` (string) and controller
     keys that replace the scenario's ``[controller]`` ones (their values are checked when the
@@ -460,10 +476,12 @@ def validate_montecarlo(table: dict, source: str = "<scenario>") -> dict:
     _unknown(problems, table, list(_TOP_KEYS), "montecarlo.")
     out: dict[str, Any] = {}
 
-    for key, minimum in (("n", 1), ("seed", 0), ("chunk_size", 1), ("downsample", 1)):
+    bounds = {"n": (1, MAX_N), "seed": (0, MAX_SEED), "chunk_size": (1, None),
+              "downsample": (1, None)}
+    for key, (minimum, maximum) in bounds.items():
         if key in table:
             value = table[key]
-            if not _is_int(value) or value < minimum:
+            if not _is_int(value) or value < minimum or (maximum is not None and value > maximum):
                 problems.append(f"montecarlo.{key} is {_show(value)}; expected {_TOP_KEYS[key]}")
             else:
                 out[key] = int(value)
@@ -506,7 +524,8 @@ def validate_montecarlo(table: dict, source: str = "<scenario>") -> dict:
         elif name == "model_error":
             defaults = DEFAULT_TABLE["model_error"]
             checked["range"] = _check_range(
-                problems, prefix + "range", sub.get("range", defaults["range"]), 0.0
+                problems, prefix + "range", sub.get("range", defaults["range"]), 0.0,
+                strict=True, why="a model parameter times 0 is a massless or undamped model",
             )
             per = sub.get("per_parameter", defaults["per_parameter"])
             if not isinstance(per, bool):
