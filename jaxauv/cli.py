@@ -156,12 +156,9 @@ def prepare_output_dir(path: str | pathlib.Path) -> pathlib.Path:
     Raises:
         CommandError: it cannot be created or written.
     """
-    from jaxauv import outputs
-
     out = pathlib.Path(path)
     try:
         out.mkdir(parents=True, exist_ok=True)
-        outputs.recover(out)
         with tempfile.NamedTemporaryFile(dir=out, prefix=".jaxauv-write-check-"):
             pass
     except OSError as err:
@@ -388,6 +385,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if getattr(args, "func", None) is None:
         parser.print_help(sys.stderr)
         return USAGE_ERROR
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # e.g. to print a resume command
     try:
         return int(args.func(args))
     except CommandError as err:

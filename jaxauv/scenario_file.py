@@ -912,9 +912,14 @@ def dump_config(config: dict, header: str | None = None) -> str:
 def save_scenario(config: dict, path: str | os.PathLike, header: str | None = None) -> None:
     """Check ``config`` and write it, every default filled in, as a scenario file at ``path``.
 
+    The file is written atomically (``jaxauv.outputs.write_text``).
+
     Raises:
         ValueError: ``config`` fails ``validate`` (nothing is written).
+        jaxauv.outputs.OutputError: the file could not be written (``path`` is as it was).
     """
+    from jaxauv import outputs
+
     full = validate(config, source=str(path))
     text = dump_config(full, header)
-    pathlib.Path(path).write_text(text, encoding="utf-8")
+    outputs.write_text(path, text)

@@ -4,73 +4,150 @@ A checkpoint is one ``.npz`` file written to a temporary name in the same direct
 to disk and moved over the previous one with ``os.replace``, which is atomic on POSIX: a run
 killed at any moment leaves either the old checkpoint or the new one, never a torn file.
 Float64 arrays round-trip bit for bit, so a resumed run continues exactly where the
-checkpoint was taken.
+checkpoint was taken. ``load`` refuses, naming the file and what is wrong, an empty, truncated,
+damaged (a zip CRC that fails), foreign (no ``FORMAT`` mark) or mismatched checkpoint, and
+non-finite values in the trees it is told must be finite.
 """
 
 from __future__ import annotations
 
+import io
 import json
 import os
-import pathlib
-import tempfile
+import zipfile
+import zlib
 from typing import Any
 
 import jax
 import numpy as np
 
+from jaxauv import outputs
+
+FORMAT = "jaxauv-tune-checkpoint/1"
+
 
 def write_atomic(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (temporary file, fsync, ``os.replace``)."""
-    path = pathlib.Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """Write ``data`` to ``path`` atomically (``jaxauv.outputs.write_bytes``: temporary in the
+    same directory, fsync, the outputs' one file mode, ``os.replace``)."""
+    outputs.write_bytes(path, data)
 
 
 def save(path: str | os.PathLike, trees: dict[str, Any], meta: dict) -> None:
     """Save PyTrees of arrays (by name) and a JSON-able ``meta`` dict to ``path`` atomically."""
-    import io
-
     arrays: dict[str, np.ndarray] = {}
     for name, tree in trees.items():
         for i, leaf in enumerate(jax.tree_util.tree_leaves(tree)):
             arrays[f"{name}/{i}"] = np.asarray(leaf)
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode("utf-8"), dtype=np.uint8)
+    arrays["format"] = np.frombuffer(FORMAT.encode("utf-8"), dtype=np.uint8)
     buffer = io.BytesIO()
     np.savez(buffer, **arrays)
     write_atomic(path, buffer.getvalue())
 
 
-def load(path: str | os.PathLike, templates: dict[str, Any]) -> tuple[dict[str, Any], dict]:
-    """Load what ``save`` wrote, each tree shaped like its template (same structure).
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be continued: unreadable, foreign, or from another setup."""
+
+
+def _refuse(path, what: str) -> CheckpointError:
+    return CheckpointError(
+        f"{path}: {what}; it cannot be resumed (delete it to start afresh, or choose another "
+        "output directory)"
+    )
+
+
+def _open(path) -> tuple[Any, dict]:
+    """The open ``NpzFile`` and meta of a checkpoint, every failure as ``CheckpointError``."""
+    try:
+        size = os.stat(path).st_size
+    except OSError as err:
+        raise _refuse(path, f"cannot be read ({err.strerror or err})") from None
+    if size == 0:
+        raise _refuse(path, "is empty (0 bytes)")
+    try:
+        f = np.load(path, allow_pickle=False)
+    except (zipfile.BadZipFile, EOFError, ValueError, OSError) as err:
+        raise _refuse(path, f"is not a checkpoint (not a readable .npz: {_why(err)})") from None
+    if not isinstance(f, np.lib.npyio.NpzFile):
+        raise _refuse(path, "is a single .npy array, not a checkpoint")
+    try:
+        if "format" not in f.files or bytes(f["format"]).decode("utf-8") != FORMAT:
+            raise _refuse(path, f"is an .npz without the {FORMAT!r} mark (another program's?)")
+        meta = json.loads(bytes(f["meta"]).decode("utf-8"))
+        if not isinstance(meta, dict) or not {"fingerprint", "state"} <= set(meta):
+            raise _refuse(path, "has no fingerprint and state in its meta")
+    except CheckpointError:
+        f.close()
+        raise
+    except _READ_ERRORS as err:
+        f.close()
+        raise _refuse(path, f"is damaged ({_why(err)})") from None
+    return f, meta
+
+
+def _why(err: BaseException) -> str:
+    text = " ".join(str(err).split()) or type(err).__name__
+    return text if len(text) <= 120 else text[:117] + "..."
+
+
+_READ_ERRORS = (zipfile.BadZipFile, EOFError, ValueError, KeyError, OSError, UnicodeDecodeError,
+                zlib.error)
+
+
+def read_meta(path: str | os.PathLike) -> dict:
+    """The meta dict of a checkpoint (its fingerprint and state), without its arrays.
 
     Raises:
-        ValueError: the file's trees do not match the templates (a different tuning setup).
+        CheckpointError: the file is unreadable, damaged or not a checkpoint.
     """
-    with np.load(path) as f:
-        meta = json.loads(bytes(f["meta"]).decode("utf-8"))
+    f, meta = _open(path)
+    f.close()
+    return meta
+
+
+def load(
+    path: str | os.PathLike, templates: dict[str, Any], finite: tuple[str, ...] = ()
+) -> tuple[dict[str, Any], dict]:
+    """Load what ``save`` wrote, each tree shaped like its template (same structure).
+
+    Every array is read in full, so a flipped bit anywhere fails the zip's CRC check.
+
+    Args:
+        path: the checkpoint.
+        templates: a PyTree per stored name, with the leaves' shapes and dtypes.
+        finite: names of trees whose floating-point leaves must all be finite.
+
+    Raises:
+        CheckpointError: the file is unreadable, truncated, damaged, not a checkpoint, or its
+            trees do not match the templates (a different tuning setup); the message names
+            the file and what is wrong.
+    """
+    f, meta = _open(path)
+    with f:
         out = {}
         for name, template in templates.items():
             leaves, treedef = jax.tree_util.tree_flatten(template)
-            stored = sorted((k for k in f.files if k.startswith(f"{name}/")),
-                            key=lambda k: int(k.split("/")[1]))
+            stored = [k for k in f.files if k.startswith(f"{name}/")]
+            try:
+                stored.sort(key=lambda k: int(k.split("/")[1]))
+            except ValueError:
+                raise _refuse(path, f"has arrays {stored!r} not written by a tuner") from None
             if len(stored) != len(leaves):
-                raise ValueError(f"{path}: {name} has {len(stored)} arrays; this run expects "
-                                 f"{len(leaves)} (was it written by another tuning setup?)")
+                raise _refuse(path, f"{name} has {len(stored)} arrays; this run expects "
+                                    f"{len(leaves)} (was it written by another tuning setup?)")
             loaded = []
             for key, leaf in zip(stored, leaves, strict=True):
-                value = f[key]
-                if value.shape != np.shape(leaf) or value.dtype != np.asarray(leaf).dtype:
-                    raise ValueError(f"{path}: {key} is {value.dtype}{list(value.shape)}; this "
-                                     f"run expects {np.asarray(leaf).dtype}{list(np.shape(leaf))}")
+                try:
+                    value = f[key]
+                except _READ_ERRORS as err:
+                    raise _refuse(path, f"{key} is damaged ({_why(err)})") from None
+                want = np.asarray(leaf)
+                if value.shape != want.shape or value.dtype != want.dtype:
+                    raise _refuse(path, f"{key} is {value.dtype}{list(value.shape)}; this run "
+                                        f"expects {want.dtype}{list(want.shape)}")
+                if name in finite and np.issubdtype(value.dtype, np.inexact):
+                    if not np.all(np.isfinite(value)):
+                        raise _refuse(path, f"{key} ({name}) holds non-finite values")
                 loaded.append(jax.numpy.asarray(value))
             out[name] = jax.tree_util.tree_unflatten(treedef, loaded)
     return out, meta

@@ -19,13 +19,13 @@ The uncertainty of training and validation realisations is the scenario file's
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import pathlib
+import shlex
 
 import numpy as np
 
-from jaxauv.cli import CommandError, load_config_file, prepare_output_dir
+from jaxauv.cli import CommandError, load_config_file
 from jaxauv.controllers import FuzzyPIDController
 from jaxauv.fuzzy import DEFUZZ_METHODS
 from jaxauv.scenario import build_scenario
@@ -89,34 +89,96 @@ def register(subparsers) -> None:
 
 
 def _check_arguments(args: argparse.Namespace) -> None:
-    positive_ints = {"--steps": args.steps, "--batch": args.batch,
-                     "--validation-size": args.validation_size,
-                     "--validate-every": args.validate_every}
-    for name, value in positive_ints.items():
-        if value < (0 if name == "--steps" else 1):
-            raise CommandError(f"{name} is {value!r}; expected a positive integer")
+    from jaxauv.uncertainty import MAX_N, MAX_SEED
+    from optimize.training import MAX_STEPS
+
+    counts = {"--steps": (args.steps, 0, MAX_STEPS), "--batch": (args.batch, 1, MAX_N),
+              "--validation-size": (args.validation_size, 1, MAX_N),
+              "--validate-every": (args.validate_every, 1, MAX_STEPS)}
+    if args.seed is not None:
+        counts["--seed"] = (args.seed, 0, MAX_SEED)
+    if args.segment is not None:
+        counts["--segment"] = (args.segment, 1, MAX_STEPS)
+    for name, (value, lo, hi) in counts.items():
+        if not lo <= value <= hi:
+            raise CommandError(f"{name} is {value!r}; expected an integer in {lo} ... {hi}")
     for name in ("lr", "train_duration", "validation_duration"):
         value = getattr(args, name)
         if value is not None and not (math.isfinite(value) and value > 0):
             flag = "--" + name.replace("_", "-")
             raise CommandError(f"{flag} is {value!r}; expected a number > 0")
-    if args.segment is not None and args.segment < 1:
-        raise CommandError(f"--segment is {args.segment!r}; expected a positive integer")
+    for name in ("mse", "mae", "effort", "penalty"):
+        value = getattr(args, name)
+        if not (math.isfinite(value) and value >= 0):
+            raise CommandError(f"--{name} is {value!r}; expected a finite weight >= 0")
+    if args.cvar is not None and not 0 < args.cvar <= 1:
+        raise CommandError(f"--cvar is {args.cvar!r}; expected a fraction in (0, 1]")
+    if not 0 <= args.cvar_weight <= 1:
+        raise CommandError(f"--cvar-weight is {args.cvar_weight!r}; expected a number in [0, 1]")
+
+
+def _check_horizons(args: argparse.Namespace, config: dict) -> None:
+    """--train-duration and --validation-duration against the sample bound, before compiling."""
+    from jaxauv.scenario_file import check_samples
+
+    for name in ("train_duration", "validation_duration"):
+        value = getattr(args, name)
+        if value is not None:
+            try:
+                check_samples("--" + name.replace("_", "-"), value, config["control_period"])
+            except ValueError as err:
+                raise CommandError(str(err)) from None
+
+
+def _resume_command(args: argparse.Namespace) -> str:
+    argv = list(getattr(args, "argv", None) or ["tune", str(args.scenario), "--out", str(args.out)])
+    if "--resume" not in argv:
+        argv.append("--resume")
+    return shlex.join(["jaxauv", *argv])
+
+
+def _interrupted_message(args: argparse.Namespace, checkpoint_file: pathlib.Path) -> str:
+    """What a signal leaves: the last checkpoint (and its step) and the command to resume."""
+    from optimize.checkpoint import read_meta
+
+    if not checkpoint_file.exists():
+        return "no checkpoint written yet (interrupted before the first one); nothing to resume"
+    try:
+        step = read_meta(checkpoint_file)["state"]["step"]
+    except ValueError:
+        return f"{checkpoint_file} could not be read back"
+    return (f"last checkpoint {checkpoint_file} (step {step}) kept; resume with: "
+            f"{_resume_command(args)}")
 
 
 def run(args: argparse.Namespace) -> int:
     """``jaxauv tune``: tune, then write tuned.toml, log.csv, summary.json and figures."""
     import optimize
-    from jaxauv.uncertainty import spec_from_table
+    from jaxauv.cli import output_failure, start_outputs
+    from jaxauv.interrupts import exit_on_signal
 
     _check_arguments(args)
     config = load_config_file(args.scenario)
+    _check_horizons(args, config)
     scenario = build_scenario(config)
-    out = prepare_output_dir(args.out)
+    out = pathlib.Path(args.out)
+    settings = {k: v for k, v in vars(args).items() if k not in ("func", "argv")}
+    run_outputs = start_outputs(out, "tune", _json_safe(settings))
     checkpoint_file = out / optimize.training.CHECKPOINT_FILE
-    if checkpoint_file.exists() and not args.resume:
-        raise CommandError(f"{checkpoint_file} exists: pass --resume to continue that run, or "
-                           "choose another --out")
+    try:
+        if checkpoint_file.exists() and not args.resume:
+            raise CommandError(f"{checkpoint_file} exists: pass --resume to continue that run, "
+                               "or choose another --out")
+        with exit_on_signal("jaxauv tune", lambda: _interrupted_message(args, checkpoint_file)):
+            return _tune_and_write(args, config, scenario, out, run_outputs, output_failure)
+    finally:
+        run_outputs.abort()  # a no-op after the commit
+
+
+def _tune_and_write(args, config, scenario, out, run_outputs, output_failure) -> int:
+    import optimize
+    from jaxauv.uncertainty import spec_from_table
+
     montecarlo = config.get("montecarlo")
     seed = args.seed if args.seed is not None else int((montecarlo or {}).get("seed", 0))
     defuzz = None if args.defuzz == "scenario" else args.defuzz
@@ -136,6 +198,8 @@ def run(args: argparse.Namespace) -> int:
         )
     except ValueError as err:
         raise CommandError(str(err)) from None
+    except OSError as err:  # a checkpoint that could not be written (full disk)
+        raise output_failure(err, out) from None
 
     base = result.setup.base
     tuned_defuzz = getattr(getattr(base.controller, "system", None), "defuzz", None)
@@ -148,8 +212,6 @@ def run(args: argparse.Namespace) -> int:
         f"{after['val_mse']:.6g} m^2, failure rate {before['val_failure_rate']:.3g} -> "
         f"{after['val_failure_rate']:.3g} ({args.validation_size} validation realisations)"
     )
-    optimize.save_tuned(config, result.values(), out / "tuned.toml",
-                        defuzz=tuned_defuzz if defuzz is not None else None, header=header)
     summary = {
         "scenario": str(args.scenario),
         "targets": {k: v for k, v in result.setup.targets.items()},
@@ -163,10 +225,18 @@ def run(args: argparse.Namespace) -> int:
         "defuzz": tuned_defuzz,
         "seed": seed,
     }
-    (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2) + "\n",
-                                      encoding="utf-8")
-    if not args.no_plots:
-        write_figures(out, result)
+    try:
+        optimize.save_tuned(config, result.values(), run_outputs.path("tuned.toml"),
+                            defuzz=tuned_defuzz if defuzz is not None else None, header=header)
+        run_outputs.write_json("summary.json", _json_safe(summary))
+        if not args.no_plots:
+            write_figures(run_outputs, result)
+        for name in (optimize.training.CHECKPOINT_FILE, optimize.training.LOG_FILE):
+            if (out / name).exists():
+                run_outputs.keep(name)
+        run_outputs.commit()
+    except OSError as err:
+        raise output_failure(err, out) from None
     print(f"tuned {args.targets} of {scenario.name}: best validation step {result.best_step}")
     print(f"  validation loss {before['val_loss']:.4g} -> {after['val_loss']:.4g}   "
           f"MSE {before['val_mse']:.4g} -> {after['val_mse']:.4g} m^2   failures "
@@ -175,9 +245,11 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def write_figures(out: pathlib.Path, result) -> list[pathlib.Path]:
-    """loss.png, mc_histogram.png and, for a fuzzy PID, membership.png and surfaces.png."""
-    from jaxauv.plots import save
+def write_figures(out, result) -> list[pathlib.Path]:
+    """loss.png, mc_histogram.png and, for a fuzzy PID, membership.png and surfaces.png, into
+    ``out``: a directory or a ``jaxauv.outputs.RunOutputs``; each file written atomically."""
+    from jaxauv import outputs
+    from jaxauv.plots import DPI
     from optimize import plots
 
     paths = []
@@ -195,9 +267,11 @@ def write_figures(out: pathlib.Path, result) -> list[pathlib.Path]:
         figures["surfaces"] = lambda: plots.control_surfaces(before, after)
     for name in FIGURES:
         if name in figures:
-            path = out / f"{name}.png"
-            save(figures[name](), path)
-            paths.append(path)
+            fig = figures[name]()
+            if isinstance(out, outputs.RunOutputs):
+                paths.append(out.save_figure(fig, f"{name}.png", DPI))
+            else:
+                paths.append(outputs.save_figure(fig, pathlib.Path(out) / f"{name}.png", DPI))
     return paths
 
 

@@ -18,9 +18,11 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import hashlib
 import io
 import math
 import pathlib
+import re
 import sys
 import time
 from collections.abc import Callable, Iterable, Mapping
@@ -31,9 +33,18 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from jaxauv import outputs
 from jaxauv.controllers import FuzzyPIDController
 from jaxauv.scenario import Scenario
-from jaxauv.uncertainty import UncertaintySpec, as_key, default_uncertainty, sample_scenarios
+from jaxauv.scenario_file import MAX_SAMPLES, check_samples
+from jaxauv.uncertainty import (
+    MAX_N,
+    MAX_SEED,
+    UncertaintySpec,
+    as_key,
+    default_uncertainty,
+    sample_scenarios,
+)
 from optimize import checkpoint as ckpt
 from optimize.objective import Objective, batch_losses, loss_and_grad
 from optimize.targets import (
@@ -54,6 +65,7 @@ LOG_FIELDS = (
     "val_failure_rate", "realisation_runs", "elapsed_s",
 )
 VALIDATION_FIELDS = ("loss", "bad", "mse", "mae", "control_effort")  # per member, (N,)
+MAX_STEPS = 10_000_000  # optimizer steps of one run
 
 
 def _validation_template(n: int) -> dict:
@@ -79,6 +91,11 @@ def with_duration(scenario: Scenario, duration: float | None) -> Scenario:
     if duration is None:
         return scenario
     T = float(scenario.control_period)
+    if isinstance(duration, bool) or not (
+        isinstance(duration, (int, float, np.number)) and math.isfinite(duration) and duration > 0
+    ):
+        raise ValueError(f"duration is {duration!r}; expected a number of seconds > 0")
+    check_samples("duration", float(duration), T)
     n = round(duration / T)
     if n < 1 or abs(n * T - duration) > 1e-9 * max(duration, 1.0):
         raise ValueError(f"duration is {duration!r} s; expected a positive whole number of "
@@ -134,9 +151,12 @@ class Setup:
         return batch
 
     def fingerprint(self) -> dict:
-        """What a resumed run must share with the run it continues."""
+        """What a resumed run must share with the run it continues: everything that changes
+        its numbers (the scenario's content and the realisations' models by digest)."""
         return {
             "scenario": self.base.name,
+            "scenario_digest": tree_digest(self.base),
+            "uncertainty_digest": tree_digest((self.train_spec, self.validation_spec)),
             "targets": {k: list(v) if v is not None else None for k, v in self.targets.items()},
             "rules_mode": self.space.rules_mode,
             "defuzz": getattr(getattr(self.base.controller, "system", None), "defuzz", None),
@@ -146,6 +166,57 @@ class Setup:
             "objective": dataclasses.asdict(self.objective),
             "key": np.asarray(self.key_data).tolist(),
         }
+
+
+def tree_digest(tree) -> str:
+    """SHA-256 of a PyTree: its structure (static fields included) and every leaf's dtype,
+    shape and bytes."""
+    digest = hashlib.sha256()
+    leaves, treedef = jax.tree_util.tree_flatten(tree)
+    # Static callables (a CustomPath's function) print with their address: drop it, so the
+    # digest is the same in the process that resumes.
+    digest.update(re.sub(r" at 0x[0-9a-fA-F]+", "", str(treedef)).encode("utf-8"))
+    for leaf in leaves:
+        a = np.asarray(leaf)
+        digest.update(f"{a.dtype.str}{a.shape}".encode())
+        digest.update(np.ascontiguousarray(a).tobytes())
+    return digest.hexdigest()
+
+
+def optimizer_digest(optimizer: optax.GradientTransformation, trainable) -> str:
+    """A digest of what ``optimizer`` does: the updates of three steps on fixed probe
+    gradients (rounded to 10 significant digits), so its kind, learning rate and other
+    hyper-parameters are told apart without reading its closures."""
+    leaves, treedef = jax.tree_util.tree_flatten(trainable)
+    probes = [
+        jax.tree_util.tree_unflatten(
+            treedef,
+            [np.full(np.shape(x), 0.1 * (k + 1) * (i + 1), np.asarray(x).dtype)
+             for i, x in enumerate(leaves)],
+        )
+        for k in range(3)
+    ]
+    state = optimizer.init(trainable)
+    digest = hashlib.sha256()
+    params = trainable
+    for grad in probes:
+        updates, state = optimizer.update(grad, state, params)
+        params = optax.apply_updates(params, updates)
+        for u in jax.tree_util.tree_leaves(updates):
+            digest.update(np.array2string(np.asarray(u, float), precision=9,
+                                          floatmode="maxprec_equal").encode())
+    return digest.hexdigest()
+
+
+def _is_int(x) -> bool:
+    return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
+
+
+def _check_counts(**counts: tuple[Any, int, int]) -> None:
+    """Each ``name=(value, minimum, maximum)`` an integer in range, else ``ValueError``."""
+    for name, (value, lo, hi) in counts.items():
+        if not _is_int(value) or not lo <= value <= hi:
+            raise ValueError(f"{name} is {value!r}; expected an integer in {lo} ... {hi}")
 
 
 def make_setup(
@@ -164,8 +235,9 @@ def make_setup(
 ) -> Setup:
     """Build the ``Setup`` shared by ``tune`` and the derivative-free tuner (arguments as
     ``tune``'s)."""
-    if validation_size < 1:
-        raise ValueError(f"validation_size is {validation_size!r}; expected a positive integer")
+    _check_counts(validation_size=(validation_size, 1, MAX_N))
+    if _is_int(key) and not 0 <= key <= MAX_SEED:
+        raise ValueError(f"key is {key!r}; expected a seed in 0 ... {MAX_SEED} (32 bits)")
     probe = ParameterSpace.of(scenario, rules)
     chosen = expand_targets(targets, probe)
     base = prepare_scenario(scenario, defuzz, dense_rules="rules" in chosen)
@@ -365,9 +437,10 @@ def tune(
     Raises:
         ValueError: bad targets, durations or sizes, or a checkpoint from a different setup.
     """
-    if steps < 0 or batch_size < 1 or validation_every < 1:
-        raise ValueError(f"steps={steps!r}, batch_size={batch_size!r}, validation_every="
-                         f"{validation_every!r}; expected steps >= 0 and the others >= 1")
+    _check_counts(steps=(steps, 0, MAX_STEPS), batch_size=(batch_size, 1, MAX_N),
+                  validation_every=(validation_every, 1, MAX_STEPS))
+    if segment is not None:
+        _check_counts(segment=(segment, 1, MAX_SAMPLES))
     objective = objective if objective is not None else Objective()
     optimizer = optimizer if optimizer is not None else default_optimizer()
     setup = make_setup(
@@ -386,22 +459,36 @@ def tune(
     out_dir = pathlib.Path(out) if out is not None else None
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
+        outputs.remove_temporaries(out_dir, (CHECKPOINT_FILE, LOG_FILE))  # of a killed write
     state = {"step": 0, "best_step": 0, "best_validation": math.inf, "log": [],
              "elapsed": 0.0}
     best = trainable
     validation_before = validation_best = None
     path = out_dir / CHECKPOINT_FILE if out_dir is not None else None
+    fingerprint = setup.fingerprint() | {
+        "optimizer_digest": optimizer_digest(optimizer, trainable),
+        "batch_size": batch_size,
+        "validation_every": validation_every,
+        "segment": segment,
+    }
     if resume and path is not None and path.exists():
         template_val = _validation_template(validation_size)
+        meta = ckpt.read_meta(path)  # a foreign setup is named before its arrays are read
+        _check_fingerprint(meta["fingerprint"], fingerprint, path)
         trees, meta = ckpt.load(path, {
             "trainable": trainable, "opt_state": opt_state, "best": trainable,
             "validation_before": template_val, "validation_best": template_val,
-        })
-        _check_fingerprint(meta["fingerprint"], setup.fingerprint(), path)
+        }, finite=("trainable", "opt_state", "best"))
+        state = _checked_state(meta["state"], path)
+        if steps < state["step"]:
+            raise ValueError(
+                f"steps is {steps}, but {path} is at step {state['step']}; expected steps >= "
+                f"{state['step']} (a resumed run continues from its checkpoint; it cannot go "
+                "back)"
+            )
         trainable, opt_state, best = trees["trainable"], trees["opt_state"], trees["best"]
         validation_before = {k: np.asarray(v) for k, v in trees["validation_before"].items()}
         validation_best = {k: np.asarray(v) for k, v in trees["validation_best"].items()}
-        state = meta["state"]
 
     report = _progress(progress, steps)
     started = time.perf_counter() - state["elapsed"]
@@ -414,7 +501,7 @@ def tune(
             "trainable": trainable, "opt_state": opt_state, "best": best,
             "validation_before": _fields(validation_before),
             "validation_best": _fields(validation_best),
-        }, {"fingerprint": setup.fingerprint(), "state": state})
+        }, {"fingerprint": fingerprint, "state": state})
         write_log(out_dir / LOG_FILE, state["log"])
 
     def record(row: dict) -> None:
@@ -488,10 +575,51 @@ def _progress(progress, total: int):
     return progress or None
 
 
-def _check_fingerprint(stored: dict, current: dict, path) -> None:
+def _shown(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _check_fingerprint(stored, current: dict, path) -> None:
+    if not isinstance(stored, dict):
+        raise ckpt.CheckpointError(f"{path}: its fingerprint is {_shown(stored)}; expected a "
+                                   "table (a damaged or foreign checkpoint)")
     differ = [k for k in current if stored.get(k) != current[k]]
     if differ:
-        details = "; ".join(f"{k}: checkpoint {stored.get(k)!r}, now {current[k]!r}"
-                            for k in differ)
-        raise ValueError(f"{path} was written by a different tuning setup ({details}); "
-                         f"resume with the same settings or use a new output directory")
+        details = "; ".join(
+            f"{k} differs" if k.endswith("_digest") else
+            f"{k}: checkpoint {_shown(stored.get(k))}, now {_shown(current[k])}"
+            for k in differ
+        )
+        raise ckpt.CheckpointError(
+            f"{path} was written by a different tuning setup ({details}); resume with the same "
+            "settings and scenario file, or use a new output directory")
+
+
+_STATE_KEYS = {"step": int, "best_step": int, "best_validation": (int, float),
+               "log": list, "elapsed": (int, float)}
+
+
+def _checked_state(state, path) -> dict:
+    """The checkpoint's loop state, refused if any entry is missing or out of range."""
+    if not isinstance(state, dict) or set(state) != set(_STATE_KEYS):
+        raise ckpt.CheckpointError(f"{path}: its state is {_shown(state)}; expected the keys "
+                                   f"{', '.join(_STATE_KEYS)}")
+    for key, kind in _STATE_KEYS.items():
+        if not isinstance(state[key], kind) or isinstance(state[key], bool):
+            raise ckpt.CheckpointError(f"{path}: state.{key} is {_shown(state[key])}; expected "
+                                       f"{'an integer' if kind is int else 'a ' + str(kind)}")
+    step, best_step = state["step"], state["best_step"]
+    if not (0 <= best_step <= step <= MAX_STEPS):
+        raise ckpt.CheckpointError(f"{path}: state.step is {step} and best_step {best_step}; "
+                                   f"expected 0 <= best_step <= step <= {MAX_STEPS}")
+    if not (math.isfinite(state["elapsed"]) and state["elapsed"] >= 0):
+        raise ckpt.CheckpointError(f"{path}: state.elapsed is {state['elapsed']!r}; expected "
+                                   "a finite time >= 0")
+    if not (state["best_validation"] == math.inf or math.isfinite(state["best_validation"])):
+        raise ckpt.CheckpointError(f"{path}: state.best_validation is "
+                                   f"{state['best_validation']!r}; expected a number")
+    if len(state["log"]) != step + 1 or not all(isinstance(r, dict) for r in state["log"]):
+        raise ckpt.CheckpointError(f"{path}: its log has {len(state['log'])} rows at step "
+                                   f"{step}; expected {step + 1} (one a step and step 0)")
+    return state

@@ -250,8 +250,75 @@ def _tune(base, out, steps, stop_at=None, resume=False):
 
 
 @pytest.fixture(scope="module")
-def uninterrupted(base, tmp_path_factory):
-    return _tune(base, tmp_path_factory.mktemp("uninterrupted"), steps=5)
+def uninterrupted_dir(tmp_path_factory):
+    return tmp_path_factory.mktemp("uninterrupted")
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(base, uninterrupted_dir):
+    return _tune(base, uninterrupted_dir, steps=5)
+
+
+@pytest.fixture
+def finished(uninterrupted, uninterrupted_dir, tmp_path):
+    """A copy of the uninterrupted run's directory (checkpoint at step 5) to resume from."""
+    import shutil
+
+    return shutil.copytree(uninterrupted_dir, tmp_path / "run")
+
+
+def _resume(base, out, **changes):
+    kwargs = dict(key=7, steps=5, batch_size=B, validation_size=B, validation_every=2,
+                  out=out, resume=True) | changes
+    return optimize.tune(changes.pop("scenario", base), ALL_TARGETS,
+                         **{k: v for k, v in kwargs.items() if k != "scenario"})
+
+
+@pytest.mark.parametrize(
+    ("changes", "expected"),
+    [
+        ({"optimizer": optimize.default_optimizer(0.1)}, "optimizer_digest differs"),
+        ({"batch_size": B + 1}, f"batch_size: checkpoint {B}, now {B + 1}"),
+        ({"validation_every": 1}, "validation_every: checkpoint 2, now 1"),
+        ({"key": 8}, "key: checkpoint"),
+        ({"train_duration": 1.0}, "train_samples"),
+    ],
+    ids=["lr", "batch", "validate-every", "seed", "horizon"],
+)
+def test_resume_refuses_a_changed_setting(base, finished, changes, expected):
+    with pytest.raises(optimize.checkpoint.CheckpointError) as info:
+        _resume(base, finished, **changes)
+    message = str(info.value)
+    assert message.startswith(str(finished / "checkpoint.npz")) and expected in message, message
+
+
+def test_resume_refuses_an_edited_scenario(base, finished):
+    edited = dataclasses.replace(
+        base, guidance=dataclasses.replace(base.guidance, speed=jnp.asarray(1.5))
+    )
+    with pytest.raises(optimize.checkpoint.CheckpointError, match="scenario_digest differs"):
+        _resume(base, finished, scenario=edited)
+
+
+def test_resume_refuses_fewer_steps_than_done(base, finished):
+    with pytest.raises(ValueError, match="steps is 3, but .* is at step 5; expected steps >= 5"):
+        _resume(base, finished, steps=3)
+
+
+def test_resume_refuses_a_non_finite_leaf_and_cleans_temporaries(base, finished):
+    path = finished / "checkpoint.npz"
+    stale = finished / ".checkpoint.npz.k1ll3d00.tmp"
+    stale.write_bytes(b"torn by a kill")
+    result = _resume(base, finished)  # the run is complete: nothing left to do
+    assert [r["step"] for r in result.log] == [0, 1, 2, 3, 4, 5]
+    assert not stale.exists()
+    with np.load(path) as f:
+        arrays = {k: f[k] for k in f.files}
+    first = next(k for k in sorted(arrays) if k.startswith("trainable/"))
+    arrays[first] = np.full_like(arrays[first], np.nan)
+    np.savez(path, **arrays)
+    with pytest.raises(optimize.checkpoint.CheckpointError, match="non-finite values"):
+        _resume(base, finished)
 
 
 def test_resume_gives_the_losses_of_an_uninterrupted_run(base, uninterrupted, tmp_path):
