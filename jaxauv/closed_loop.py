@@ -28,11 +28,11 @@ from jaxauv.controllers import Measurement
 from jaxauv.guidance import desired_surge, guidance
 from jaxauv.metrics import safe_norm
 from jaxauv.plant import dynamics, flow_angles
-from jaxauv.scenario import Scenario
+from jaxauv.scenario import DEFAULT_THETA_LIMIT, Scenario
 
-# A run whose pitch leaves |θ| < THETA_LIMIT is flagged diverged: ψ̇ = r/cosθ is singular at
-# π/2, and cos θ = 0.07 there; the paper examples stay below 1.4 rad when they converge.
-THETA_LIMIT = 1.5
+# The default pitch limit [rad]: a run whose pitch leaves |θ| < ``scenario.theta_limit`` (the
+# scenario file's ``theta_limit``) is flagged diverged.
+THETA_LIMIT = DEFAULT_THETA_LIMIT
 
 
 @pytree_dataclass
@@ -159,7 +159,7 @@ def _sample_step(scenario: Scenario, carry: LoopCarry, inputs):
     # A sum is finite only if every term is (NaN and inf propagate).
     valid = (
         jnp.isfinite(sum_leading(X_next) + s_next + sum_leading(tau))
-        & (jnp.abs(X_next[3]) < THETA_LIMIT)
+        & (jnp.abs(X_next[3]) < scenario.theta_limit)
     )
     newly_bad = ~valid & ~carry.diverged
     diverged = carry.diverged | ~valid

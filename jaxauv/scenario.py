@@ -33,13 +33,19 @@ from jaxauv.params import PlantParams, model_params, nominal
 from jaxauv.paths import PATH_KINDS
 
 
+# |θ| [rad] at which a run counts as diverged (``Scenario.theta_limit``, the file's
+# ``theta_limit``): ψ̇ = r/cos θ is singular at π/2, and cos θ = 0.07 at 1.5 rad.
+DEFAULT_THETA_LIMIT = 1.5
+
+
 @pytree_dataclass
 class Scenario:
     """One closed-loop run.
 
     ``initial_state`` (10,) is (x, y, z, θ, ψ, u, v, w, q, r), ``initial_s`` the virtual point's
     parameter, ``control_period`` T [s]. ``n_samples`` (= duration/T), ``substeps`` (RK4 steps per
-    sample) and ``name`` are static.
+    sample), ``theta_limit`` (the pitch [rad] past which a run is flagged diverged) and ``name``
+    are static.
     """
 
     path: Any
@@ -53,6 +59,7 @@ class Scenario:
     n_samples: int = static_field()
     substeps: int = static_field(default=1)
     name: str = static_field(default="scenario")
+    theta_limit: float = static_field(default=DEFAULT_THETA_LIMIT)
 
     @property
     def duration(self) -> float:
@@ -65,6 +72,7 @@ DEFAULTS: dict[str, Any] = {
     "duration": 450.0,
     "control_period": 0.05,
     "substeps": 1,
+    "theta_limit": DEFAULT_THETA_LIMIT,
     "path": {"kind": "tanh"},
     "initial": {
         "position": [-8.0, 2.0, 4.0],
@@ -229,6 +237,7 @@ def build_scenario(config: dict) -> Scenario:
         n_samples=n_samples,
         substeps=int(c["substeps"]),
         name=str(c["name"]),
+        theta_limit=float(c["theta_limit"]),
     )
 
 

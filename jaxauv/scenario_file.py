@@ -280,6 +280,12 @@ def _check_values(checks: _Checks, c: dict) -> dict:
     duration = out["duration"] = _number(checks, "duration", c["duration"], "> 0")
     period = out["control_period"] = _number(checks, "control_period", c["control_period"], "> 0")
     out["substeps"] = _integer(checks, "substeps", c["substeps"], 1, "a positive integer")
+    limit = out["theta_limit"] = _number(checks, "theta_limit", c["theta_limit"], "> 0")
+    if limit is not _BAD and not limit < math.pi / 2:
+        checks.fail(
+            f"theta_limit is {limit!r}; expected 0 < theta_limit < pi/2 ({math.pi / 2!r}): "
+            "the kinematics divide by cos(theta)"
+        )
     if duration is not _BAD and period is not _BAD:
         n = duration / period
         if abs(n - round(n)) > WHOLE_SAMPLES_RTOL * n:
@@ -523,6 +529,7 @@ _COMMENTS = {
     "duration": "s",
     "control_period": "s, T",
     "substeps": "RK4 steps per sample",
+    "theta_limit": "rad, |theta| past it flags the run diverged",
     "initial.attitude": "theta, psi [rad]",
     "initial.velocity": "u, v, w, q, r",
     "guidance.speed": "Ud [m/s]",

@@ -51,7 +51,7 @@ class Objective:
         pitch_barrier: weight [1/rad²] of the mean over samples of max(0, |θ| − θ_safe)²,
             added to every member's loss, diverged ones included. A diverged member's
             penalty is a constant and gives no gradient; this term does: most divergences
-            are the pitch passing ``jaxauv.closed_loop.THETA_LIMIT`` (1.5 rad), and a run
+            are the pitch passing the scenario's ``theta_limit`` (1.5 rad by default), and a run
             that comes near it, or went past it (its state is frozen just inside), is pushed
             back by the gradient of its excursion. 0 (default) turns it off.
         pitch_safe: θ_safe [rad], where the barrier starts.

@@ -10,7 +10,7 @@ import pytest
 
 import jaxauv
 from jaxauv import closed_loop, metrics
-from jaxauv.scenario import paper_scenario, stack
+from jaxauv.scenario import paper_config, paper_scenario, stack
 
 SCENARIOS = Path(__file__).parents[1] / "experiments" / "scenarios"
 
@@ -133,6 +133,20 @@ def test_diverging_member_is_flagged_and_others_exact():
     for i in (0, 2):
         alone = jaxauv.simulate(scenarios[i])
         np.testing.assert_allclose(batch.state[i], alone.state, rtol=1e-12, atol=1e-12)
+
+
+def test_theta_limit_is_the_scenario_setting():
+    """The file's ``theta_limit`` (default 1.5 rad) is the pitch that flags divergence: a limit
+    below the run's peak |θ| flags the run at the first sample past it, the default does not."""
+    config = paper_config("tanh", "pid1") | {"duration": 20.0}
+    assert jaxauv.build_scenario(config).theta_limit == closed_loop.THETA_LIMIT == 1.5
+    free = jaxauv.simulate(jaxauv.build_scenario(config))
+    peak = float(np.max(np.abs(np.asarray(free.state)[:, 3])))
+    assert not bool(free.status.diverged) and peak > 0.05
+    limited = jaxauv.simulate(jaxauv.build_scenario(config | {"theta_limit": 0.8 * peak}))
+    assert bool(limited.status.diverged)
+    first = int(np.argmax(np.abs(np.asarray(free.state)[:, 3]) >= 0.8 * peak))
+    assert int(limited.status.first_bad) == first
 
 
 def test_summary_equals_trajectory_metrics():

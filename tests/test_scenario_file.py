@@ -226,6 +226,9 @@ REFUSALS = [
     ("substeps", 1.5, ["substeps", "1.5", "positive integer"]),
     ("substeps", 2.0, ["substeps", "2.0", "positive integer"]),
     ("substeps", True, ["substeps", "True (a boolean)", "positive integer"]),
+    ("theta_limit", 0.0, ["theta_limit", "0.0", "> 0"]),
+    ("theta_limit", 1.6, ["theta_limit is 1.6", "theta_limit < pi/2"]),
+    ("theta_limit", "1.5", ["theta_limit", "'1.5' (a string)", "expected a number"]),
     (
         "initial.attitude",
         [math.pi / 2, 0.0],
