@@ -32,7 +32,6 @@ from jaxauv.guidance import GuidanceParams
 from jaxauv.params import PlantParams, model_params, nominal
 from jaxauv.paths import PATH_KINDS
 
-
 # |θ| [rad] at which a run counts as diverged (``Scenario.theta_limit``, the file's
 # ``theta_limit``): ψ̇ = r/cos θ is singular at π/2, and cos θ = 0.07 at 1.5 rad.
 DEFAULT_THETA_LIMIT = 1.5
