@@ -7,6 +7,8 @@ exact resume; and a derivative-free baseline at the same simulation budget. Depe
 ``jaxauv``; ``jaxauv`` never imports it. The public API is what this module re-exports.
 """
 
+from optimize.calibrate import CalibrationResult as CalibrationResult
+from optimize.calibration_file import load_calibration as load_calibration
 from optimize.derivative_free import evolution_strategy as evolution_strategy
 from optimize.evaluation import held_out as held_out
 from optimize.evaluation import paired_ratio as paired_ratio
