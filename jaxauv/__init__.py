@@ -22,6 +22,7 @@ from jaxauv.disturbance import GaussMarkovCurrent as GaussMarkovCurrent
 from jaxauv.disturbance import NoDisturbance as NoDisturbance
 from jaxauv.disturbance import PaperDisturbance as PaperDisturbance
 from jaxauv.disturbance import SumDisturbance as SumDisturbance
+from jaxauv.edits import with_settings as with_settings
 from jaxauv.guidance import GuidanceParams as GuidanceParams
 from jaxauv.monte_carlo import MonteCarloResult as MonteCarloResult
 from jaxauv.monte_carlo import montecarlo as montecarlo
@@ -32,6 +33,7 @@ from jaxauv.paths import EllipsePath as EllipsePath
 from jaxauv.paths import HelixPath as HelixPath
 from jaxauv.paths import LinePath as LinePath
 from jaxauv.paths import TanhPath as TanhPath
+from jaxauv.precision import Float32Warning as Float32Warning
 from jaxauv.scenario import Scenario as Scenario
 from jaxauv.scenario import build_scenario as build_scenario
 from jaxauv.scenario import paper_scenario as paper_scenario
@@ -41,6 +43,8 @@ from jaxauv.scenario_file import load_config as load_config
 from jaxauv.scenario_file import load_scenario as load_scenario
 from jaxauv.scenario_file import save_scenario as save_scenario
 from jaxauv.scenario_file import validate as validate_config  # noqa: F401 (re-exported, renamed)
+from jaxauv.shipped import shipped_descriptions as shipped_descriptions
+from jaxauv.shipped import shipped_names as shipped_names
 from jaxauv.uncertainty import CurrentUncertainty as CurrentUncertainty
 from jaxauv.uncertainty import InitialStateUncertainty as InitialStateUncertainty
 from jaxauv.uncertainty import ModelErrorUncertainty as ModelErrorUncertainty

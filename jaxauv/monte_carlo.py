@@ -46,6 +46,7 @@ import math
 import pathlib
 import sys
 import time
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -59,6 +60,7 @@ from jax.sharding import PartitionSpec as P
 from jaxauv import uncertainty as unc
 from jaxauv.closed_loop import Status, batch_axes, scan_batch, summary_of
 from jaxauv.metrics import safe_norm
+from jaxauv.precision import Float32Warning
 from jaxauv.scenario import Scenario
 
 METRICS = ("mse", "mae", "max_error", "settling_time", "control_effort")
@@ -67,13 +69,20 @@ METRIC_UNITS = {
     "mae": "m",
     "max_error": "m",
     "settling_time": "s",
-    "control_effort": "N^2",
+    # mean of tau_u^2 [N^2] + tau_q^2 + tau_r^2 [(N m)^2]: a force and two moments
+    "control_effort": "N^2 + (N m)^2",
 }
 TRAJECTORY_FIELDS = ("error_norm", "state")
 PERCENTILES = (5, 50, 95)
 
 DEFAULT_MEMORY_BUDGET = 1 << 30  # bytes per chunk
 DEFAULT_MAX_CHUNK = 1024  # realisations; keeps the progress bar moving on long studies
+# A study is cut into at least MIN_CHUNKS chunks, so that its progress bar moves a handful of
+# times, unless that makes chunks smaller than MIN_CHUNK_PER_DEVICE realisations a device:
+# small chunks cost throughput (the benchmark's 101-point centroid loop runs at B = 64 within
+# 15 % of B = 1024, the exact one at 64 %; B = 32 is not in it).
+MIN_CHUNKS = 8
+MIN_CHUNK_PER_DEVICE = 32
 DEFAULT_TRAJECTORY_POINTS = 500  # downsampled samples kept when ``downsample`` is not given
 # Device memory of one realisation in a chunk, from XLA's memory analysis of the compiled
 # chunk program (CPU, float64, ellipse, 4000 samples): the loop body's working set is ~9 kB for
@@ -289,11 +298,15 @@ def choose_chunk_size(
     n_devices: int = 1,
     memory_budget_bytes: int = DEFAULT_MEMORY_BUDGET,
     max_chunk: int = DEFAULT_MAX_CHUNK,
+    min_chunks: int = MIN_CHUNKS,
 ) -> int:
-    """Realisations per chunk: as many as the budget holds, at most ``max_chunk`` and no more
-    than n needs, as a multiple of ``n_devices`` (at least one per device)."""
+    """Realisations per chunk: as many as the budget holds, at most ``max_chunk``, no more
+    than n needs, and small enough for ``min_chunks`` chunks (progress updates) unless that
+    goes below ``MIN_CHUNK_PER_DEVICE`` a device; a multiple of ``n_devices`` (at least one
+    per device). The results do not depend on it."""
     fits = max(1, memory_budget_bytes // max(1, per_realisation_bytes))
-    size = min(fits, max_chunk, _round_up(n, n_devices))
+    for_progress = max(MIN_CHUNK_PER_DEVICE * n_devices, -(-n // max(1, min_chunks)))
+    size = min(fits, max_chunk, for_progress, _round_up(n, n_devices))
     return max(n_devices, (size // n_devices) * n_devices)
 
 
@@ -832,7 +845,8 @@ def register(subparsers) -> None:
 
 
 def _add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file (SPEC §9)")
+    p.add_argument("scenario", metavar="SCENARIO", help="scenario file (SPEC §9), or a shipped "
+                   "scenario's name (listed by `jaxauv scenarios`)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.add_argument("--n", type=int, default=None, help="realisations (default: the table's n)")
     p.add_argument("--seed", type=int, default=None, help="PRNG seed (default: the table's)")
@@ -902,9 +916,11 @@ class ProgressBar:
         if done == 0:
             # First call: before compiling; second: compiled, the clock starts.
             self.zero_calls += 1
-            self.start = now
             if self.zero_calls == 1:
                 self._write(f"{self.label}compiling ...", final=False)
+            elif self.zero_calls == 2:
+                self._write(f"{self.label}compiled in {now - self.start:.1f} s", final=False)
+            self.start = now
             return
         elapsed = now - self.start
         rate = done / elapsed if elapsed > 0 else float("inf")
@@ -1018,7 +1034,10 @@ def run_command(args: argparse.Namespace) -> int:
     x64 = jax.config.jax_enable_x64
     try:
         jax.config.update("jax_enable_x64", not args.float32)  # SPEC: float64 by default
-        return _run(args)
+        with warnings.catch_warnings():
+            if args.float32:  # asked for: no Float32Warning
+                warnings.simplefilter("ignore", Float32Warning)
+            return _run(args)
     except _UsageError as err:
         print(f"jaxauv {COMMAND}: error: {_one_line(str(err))}", file=sys.stderr)
         return 2
