@@ -338,6 +338,12 @@ def _check_values(checks: _Checks, c: dict) -> dict:
         "loop, so compile time and program size grow with each)",
         MAX_SUBSTEPS,
     )
+    limit = out["theta_limit"] = _number(checks, "theta_limit", c["theta_limit"], "> 0")
+    if limit is not _BAD and not limit < math.pi / 2:
+        checks.fail(
+            f"theta_limit is {limit!r}; expected 0 < theta_limit < pi/2 ({math.pi / 2!r}): "
+            "the kinematics divide by cos(theta)"
+        )
     if duration is not _BAD and period is not _BAD:
         n = duration / period
         if n > MAX_SAMPLES:
@@ -862,6 +868,7 @@ _COMMENTS = {
     "duration": "s",
     "control_period": "s, T",
     "substeps": "RK4 steps per sample",
+    "theta_limit": "rad, |theta| past it flags the run diverged",
     "initial.attitude": "theta, psi [rad]",
     "initial.velocity": "u, v, w, q, r",
     "guidance.speed": "Ud [m/s]",
