@@ -29,11 +29,11 @@ from jaxauv.guidance import desired_surge, guidance
 from jaxauv.metrics import safe_norm
 from jaxauv.plant import dynamics, flow_angles
 from jaxauv.precision import warn_if_float32
-from jaxauv.scenario import Scenario
+from jaxauv.scenario import DEFAULT_THETA_LIMIT, Scenario
 
-# A run whose pitch leaves |θ| < THETA_LIMIT is flagged diverged: ψ̇ = r/cosθ is singular at
-# π/2, and cos θ = 0.07 there; the paper examples stay below 1.4 rad when they converge.
-THETA_LIMIT = 1.5
+# The default pitch limit [rad]: a run whose pitch leaves |θ| < ``scenario.theta_limit`` (the
+# scenario file's ``theta_limit``) is flagged diverged.
+THETA_LIMIT = DEFAULT_THETA_LIMIT
 
 
 @pytree_dataclass
@@ -117,12 +117,9 @@ def rk4_hold(scenario: Scenario, tau, held, t, X, s, h, first_rate=None):
     Each stage's rate is a ``jax.checkpoint``: reverse-mode differentiation keeps the stage's
     inputs and recomputes the plant and guidance inside the backward step, instead of storing
     their many intermediates (sines, cosines, products) for every sample. Forward runs are
-    unchanged; ``value_and_grad`` of the exact-centroid loop ran 16% faster at B = 4096.
-    ``prevent_cse=False``, as JAX advises inside a ``scan`` (where this runs): the barriers
-    that keep XLA from merging the recomputation with the forward pass are not needed there.
-    On this CPU backend it makes no difference to the wall time (in-process interleaved A/B,
-    best of 7, B = 4096: the pullback 0.740 s with the barriers, 0.749 s without) and the
-    gradients are the same to the bit, so it is kept as JAX's documented setting for a scan.
+    unchanged. ``prevent_cse=False``, as JAX advises inside a ``scan`` (where this runs): the
+    barriers that keep XLA from merging the recomputation with the forward pass are not needed
+    there, and the gradients are the same to the bit.
     """
     f = jax.checkpoint(functools.partial(_state_rate, scenario, tau, held), prevent_cse=False)
     k1 = first_rate if first_rate is not None else f(t, X, s)
@@ -160,7 +157,7 @@ def _sample_step(scenario: Scenario, carry: LoopCarry, inputs):
     # A sum is finite only if every term is (NaN and inf propagate).
     valid = (
         jnp.isfinite(sum_leading(X_next) + s_next + sum_leading(tau))
-        & (jnp.abs(X_next[3]) < THETA_LIMIT)
+        & (jnp.abs(X_next[3]) < scenario.theta_limit)
     )
     newly_bad = ~valid & ~carry.diverged
     diverged = carry.diverged | ~valid
