@@ -48,12 +48,27 @@ def readme_blocks(text: str) -> list[tuple[str, str]]:
     return [(m.group(1), m.group(2)) for m in BLOCK.finditer(text)]
 
 
+HEREDOC = re.compile(r"<<-?\s*['\"]?(\w+)['\"]?")
+
+
 def commands(block: str) -> list[str]:
-    """The runnable commands of a bash block: lines joined at a trailing backslash, split at
-    ``&&``, setup and development commands left out."""
-    joined = re.sub(r"\\\n\s*", " ", block)
-    out = []
-    for line in joined.splitlines():
+    """The runnable commands of a bash block, in order: lines joined at a trailing
+    backslash, split at ``&&``, setup and development commands left out; a here-document
+    (``cat > f <<'EOF'`` … ``EOF``) stays one command with its body."""
+    lines = re.sub(r"\\\n\s*", " ", block).splitlines()
+    out, i = [], 0
+    while i < len(lines):
+        line = lines[i].strip()
+        i += 1
+        heredoc = HEREDOC.search(line)
+        if heredoc:
+            body = []
+            while i < len(lines) and lines[i].strip() != heredoc.group(1):
+                body.append(lines[i])
+                i += 1
+            i += 1  # the terminator
+            out.append("\n".join([line, *body, heredoc.group(1)]))
+            continue
         for part in line.split("&&"):
             part = part.strip()
             if part and not part.startswith("#") and not SKIPPED.match(part):
@@ -112,6 +127,9 @@ def test_quick_variants_and_skips():
     assert quick_variant("jaxauv simulate ellipse_fuzzy --out o --duration 60") == (
         "jaxauv simulate ellipse_fuzzy --out o --duration 2"
     )
+    heredoc = "cat > a.toml <<'EOF'\nname = \"x\"\nEOF\njaxauv simulate a.toml --out o\n"
+    assert commands(heredoc) == ["cat > a.toml <<'EOF'\nname = \"x\"\nEOF",
+                                 "jaxauv simulate a.toml --out o"]
     assert repository_paths("jaxauv montecarlo experiments/studies/tanh_robustness.toml") == (
         f"jaxauv montecarlo {REPO}/experiments/studies/tanh_robustness.toml"
     )
