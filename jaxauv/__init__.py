@@ -4,6 +4,9 @@ fuzzy self-tuning PID control (Xiang, Yu, Zhang 2017).
 The public API is what this module re-exports.
 """
 
+# First, before JAX is imported: the `jaxauv` command ends at SIGINT/SIGTERM while it starts.
+from jaxauv import _command_start  # noqa: F401, I001
+
 from jaxauv import fuzzy as fuzzy
 from jaxauv import metrics as metrics
 from jaxauv.closed_loop import RunSummary as RunSummary

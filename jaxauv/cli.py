@@ -386,8 +386,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return USAGE_ERROR
     args.argv = list(sys.argv[1:] if argv is None else argv)  # e.g. to print a resume command
+    from jaxauv.interrupts import exit_on_signal
+
     try:
-        return int(args.func(args))
+        # From here a signal ends the command at once, whatever it is doing (a command that
+        # knows more, such as tune naming its checkpoint, says so in a block of its own).
+        with exit_on_signal(f"{PROG} {args.command}", lambda: "stopped"):
+            return int(args.func(args))
     except CommandError as err:
         print(f"{PROG} {args.command}: error: {_one_line(str(err))}", file=sys.stderr)
         return getattr(err, "exit_status", USAGE_ERROR)

@@ -22,6 +22,7 @@ from collections.abc import Callable, Iterator
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _STOP = 0  # written by the main thread itself to stop the watcher; no signal is 0
+_starting: contextlib.AbstractContextManager | None = None
 
 
 def _ignore(signum, frame) -> None:
@@ -42,10 +43,14 @@ def exit_on_signal(command: str, message: Callable[[], str]) -> Iterator[None]:
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    stop_starting()
+    # A signal the process was started ignoring (SIGINT of a job started with `&` or nohup)
+    # stays ignored, as the shell asked.
+    handled = [s for s in SIGNALS if signal.getsignal(s) is not signal.SIG_IGN]
     read_fd, write_fd = os.pipe()
     os.set_blocking(write_fd, False)
     previous_fd = signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
-    previous = {s: signal.signal(s, _ignore) for s in SIGNALS}
+    previous = {s: signal.signal(s, _ignore) for s in handled}
 
     def watch() -> None:
         while True:  # other signals with Python handlers write to the pipe too
@@ -53,7 +58,7 @@ def exit_on_signal(command: str, message: Callable[[], str]) -> Iterator[None]:
             signum = data[0] if data else _STOP
             if signum == _STOP:
                 return
-            if signum in SIGNALS:
+            if signum in previous:
                 break
         name = signal.Signals(signum).name
         try:
@@ -79,3 +84,24 @@ def exit_on_signal(command: str, message: Callable[[], str]) -> Iterator[None]:
         os.close(read_fd)
         os.close(write_fd)
         sys.stderr.flush()
+
+
+def guard_start(argv0: str) -> None:
+    """When this process is the ``jaxauv`` command (``argv0``'s name), end it at a signal
+    while it imports JAX (seconds), until :func:`exit_on_signal` takes over: Python's own
+    handler would raise KeyboardInterrupt there, which JAX's import can swallow (in a garbage
+    collector callback, where exceptions are ignored) and the command would run on."""
+    global _starting
+    if os.path.basename(argv0) != "jaxauv" or _starting is not None:
+        return
+    guard = exit_on_signal("jaxauv", lambda: "stopped while starting")
+    guard.__enter__()  # before it is recorded: entering calls stop_starting itself
+    _starting = guard
+
+
+def stop_starting() -> None:
+    """End :func:`guard_start`'s handling (its handlers and watcher), if it is on."""
+    global _starting
+    starting, _starting = _starting, None
+    if starting is not None:
+        starting.__exit__(None, None, None)

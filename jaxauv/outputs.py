@@ -16,6 +16,8 @@ SHA-256) is moved in last. So:
 - a run killed before the commit leaves ``DIR`` exactly as the earlier run left it;
 - a run killed during the commit (a few renames) is finished by the next start in ``DIR``
   (:func:`recover`), which also deletes stale staging folders and temporaries;
+- one run writes ``DIR`` at a time: it holds an ``flock`` on ``DIR/.jaxauv.lock`` (released by
+  the kernel if the process dies), and a second run into ``DIR`` is refused;
 - the set is replaced as a whole: after a commit, ``DIR`` holds the new run's files and the
   manifest that names them, and no file of the earlier run that the new one did not write.
 
@@ -27,6 +29,8 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import fcntl
+import glob
 import hashlib
 import io
 import json
@@ -44,6 +48,7 @@ import numpy as np
 
 MANIFEST = "manifest.json"
 MANIFEST_FORMAT = "jaxauv-run/1"
+LOCK = ".jaxauv.lock"  # held (flock) by the one run writing a directory
 _STAGING, _COMMIT = ".staging-", ".commit-"
 _TEMPORARY = re.compile(r"^\..+\.[A-Za-z0-9_]{8}\.tmp$")  # mkstemp's 8 random characters
 
@@ -169,9 +174,24 @@ def _roll_forward(directory: pathlib.Path, commit: pathlib.Path) -> None:
     _fsync_dir(directory)
 
 
+def remove_temporaries(directory: str | os.PathLike, names: tuple[str, ...]) -> list[str]:
+    """Delete the temporaries a killed write of the files ``names`` left in ``directory``."""
+    directory = pathlib.Path(directory)
+    removed = []
+    for name in names:
+        for entry in directory.glob(f".{glob.escape(name)}.*.tmp"):
+            if _TEMPORARY.match(entry.name):
+                with contextlib.suppress(FileNotFoundError):
+                    entry.unlink()
+                removed.append(entry.name)
+    return removed
+
+
 def recover(directory: str | os.PathLike) -> list[str]:
     """Finish a commit a killed run left half done; delete stale staging folders and
-    temporaries. Returns the names it acted on (for messages)."""
+    temporaries. Returns the names it acted on (for messages).
+
+    Call it only while no other run writes ``directory`` (``RunOutputs`` holds its lock)."""
     directory = pathlib.Path(directory)
     acted = []
     if not directory.is_dir():
@@ -213,15 +233,33 @@ class RunOutputs:
         self.run_id = f"{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}-{secrets.token_hex(3)}"
         self.files: dict[str, dict] = {}
         self._kept: list[str] = []
+        self._lock = None
         try:
             self.directory.mkdir(parents=True, exist_ok=True)
+            self._lock = open(self.directory / LOCK, "a")  # noqa: SIM115 (held until commit)
+        except OSError as err:
+            raise OutputError(
+                err.errno, f"cannot write to output directory {self.directory}: {_reason(err)}"
+            ) from None
+        try:
+            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            self._release()
+            raise FileExistsError(
+                errno.EBUSY,
+                f"{self.directory} is being written by another run right now; wait for it or "
+                "choose another output directory",
+            ) from None
+        try:
             recover(self.directory)
         except OSError as err:
+            self._release()
             raise OutputError(
                 err.errno, f"cannot write to output directory {self.directory}: {_reason(err)}"
             ) from None
         previous = read_manifest(self.directory)
         if previous is not None and previous.get("command") != command:
+            self._release()
             raise FileExistsError(
                 errno.EEXIST,
                 f"{self.directory} holds the outputs of `jaxauv {previous.get('command')}` "
@@ -231,6 +269,7 @@ class RunOutputs:
         try:
             self.staging.mkdir()
         except OSError as err:
+            self._release()
             raise OutputError(
                 err.errno, f"cannot write to output directory {self.directory}: {_reason(err)}"
             ) from None
@@ -293,11 +332,18 @@ class RunOutputs:
             raise OutputError(err.errno, f"cannot write {self.directory}: {_reason(err)}") from None
         _roll_forward(self.directory, commit)
         self.files = files
+        self._release()
         return manifest
 
     def abort(self) -> None:
         """Drop the staged files; ``directory`` keeps the earlier run."""
         shutil.rmtree(self.staging, ignore_errors=True)
+        self._release()
+
+    def _release(self) -> None:
+        if self._lock is not None:
+            self._lock.close()  # closing the file drops the flock
+            self._lock = None
 
     def __enter__(self) -> RunOutputs:
         return self

@@ -106,7 +106,8 @@ def test_simulate_writes_every_output(simulated):
         "trajectory.npz", "metrics.json", "manifest.json", "path_3d.png", "path_xy.png",
         "errors.png", "control_inputs.png", "speeds.png", "gains.png",
     }
-    assert {p.name for p in out.iterdir()} == expected  # no temporaries, no staging folder
+    # No temporaries, no staging folder; the lock file of the one run writing it.
+    assert {p.name for p in out.iterdir()} == expected | {".jaxauv.lock"}
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["command"] == "simulate" and set(manifest["files"]) == expected - {
         "manifest.json"
