@@ -355,9 +355,18 @@ def _register_entry_points(subparsers) -> None:
             )
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser with its usage errors on one line (``prog: error: message (see
+    prog --help)``), exit status 2, like every other refusal; subcommands' parsers too."""
+
+    def error(self, message: str):
+        line = f"{self.prog}: error: {_one_line(message)} (see {self.prog} --help)"
+        self.exit(USAGE_ERROR, line + "\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``jaxauv`` parser with ``simulate``, the built-in command modules and plugins."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog=PROG,
         description="Differentiable AUV 3D path-following simulator (Xiang, Yu, Zhang 2017).",
     )

@@ -23,6 +23,8 @@ from collections.abc import Callable, Iterator
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _STOP = 0  # written by the main thread itself to stop the watcher; no signal is 0
 _starting: contextlib.AbstractContextManager | None = None
+_is_command = False  # this process is the `jaxauv` command (guard_start saw it)
+_depth = 0  # exit_on_signal blocks open
 
 
 def _ignore(signum, frame) -> None:
@@ -30,7 +32,9 @@ def _ignore(signum, frame) -> None:
 
 
 @contextlib.contextmanager
-def exit_on_signal(command: str, message: Callable[[], str]) -> Iterator[None]:
+def exit_on_signal(
+    command: str, message: Callable[[], str], *, _guard_block: bool = False
+) -> Iterator[None]:
     """Within the block, SIGINT or SIGTERM ends the process within a fraction of a second.
 
     Args:
@@ -72,9 +76,13 @@ def exit_on_signal(command: str, message: Callable[[], str]) -> Iterator[None]:
 
     watcher = threading.Thread(target=watch, name="exit-on-signal", daemon=True)
     watcher.start()
+    global _depth
+    counted = 0 if _guard_block else 1  # the command's own guard is not a block of work
+    _depth += counted
     try:
         yield
     finally:
+        _depth -= counted
         for s, handler in previous.items():
             signal.signal(s, handler)
         signal.set_wakeup_fd(previous_fd)
@@ -84,6 +92,10 @@ def exit_on_signal(command: str, message: Callable[[], str]) -> Iterator[None]:
         os.close(read_fd)
         os.close(write_fd)
         sys.stderr.flush()
+        if counted and _is_command and _depth == 0 and _starting is None:
+            # The command's work is done; a signal while Python shuts down must not raise
+            # KeyboardInterrupt in a finaliser either.
+            _guard("jaxauv", "stopped after its work")
 
 
 def guard_start(argv0: str) -> None:
@@ -91,10 +103,16 @@ def guard_start(argv0: str) -> None:
     while it imports JAX (seconds), until :func:`exit_on_signal` takes over: Python's own
     handler would raise KeyboardInterrupt there, which JAX's import can swallow (in a garbage
     collector callback, where exceptions are ignored) and the command would run on."""
-    global _starting
+    global _is_command
     if os.path.basename(argv0) != "jaxauv" or _starting is not None:
         return
-    guard = exit_on_signal("jaxauv", lambda: "stopped while starting")
+    _is_command = True
+    _guard("jaxauv", "stopped while starting")
+
+
+def _guard(command: str, text: str) -> None:
+    global _starting
+    guard = exit_on_signal(command, lambda: text, _guard_block=True)
     guard.__enter__()  # before it is recorded: entering calls stop_starting itself
     _starting = guard
 

@@ -455,6 +455,7 @@ def _check_values(checks: _Checks, c: dict) -> dict:
 TANGENT_CHECK_POINTS = 2001
 # A tangent this close to vertical, relative to its length, has no azimuth to speak of.
 VERTICAL_TOLERANCE = 1e-9
+MAX_TANGENT_SPAN = 1e15
 
 
 def _check_path_tangent(checks: _Checks, c: dict) -> None:
@@ -476,11 +477,12 @@ def _check_path_tangent(checks: _Checks, c: dict) -> None:
         rate = abs(float(config.get("rate", 0.0)))
         turn = 2 * math.pi / rate if rate > 0 else 0.0
         s0 = float(c["initial"]["s"])
-        s = jnp.linspace(s0 - 1.0, s0 + max(reach, turn, 1.0), TANGENT_CHECK_POINTS)
+        span = min(max(reach, turn, 1.0), MAX_TANGENT_SPAN)  # finite even for absurd inputs
+        s = jnp.linspace(s0 - 1.0, s0 + span, TANGENT_CHECK_POINTS)
         _, tangent = jax.vmap(lambda si: point_and_tangent(path, si))(s)
         tangent = np.asarray(tangent, dtype=float).T  # (3, points)
-    norm = np.linalg.norm(tangent, axis=0)
     horizontal = np.hypot(tangent[0], tangent[1])
+    norm = np.hypot(horizontal, tangent[2])  # hypot: no overflow for large but finite parts
     given = ", ".join(f"{k} = {v!r}" for k, v in config.items())
     if not np.all(np.isfinite(tangent)):
         i = int(np.argmin(np.all(np.isfinite(tangent), axis=0)))

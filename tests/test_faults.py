@@ -243,6 +243,21 @@ def test_montecarlo_flags_are_range_checked(tmp_path, capsys, flags, parts):
     _assert_one_line(err, "montecarlo", *parts)
 
 
+@pytest.mark.parametrize(
+    ("argv", "command", "parts"),
+    [
+        (["montecarlo", "s.toml", "--out", "o", "--n", "abc"], "montecarlo",
+         ["argument --n: invalid int value: 'abc'"]),
+        (["simulate", "s.toml"], "simulate", ["required: --out"]),
+        (["tune", "s.toml", "--out", "o", "--lr", "fast"], "tune", ["argument --lr"]),
+    ],
+)
+def test_malformed_flags_are_one_line_exit_2(capsys, argv, command, parts):
+    code, _, err = _run_main(argv, capsys)
+    assert code == 2
+    _assert_one_line(err, command, *parts)
+
+
 def test_montecarlo_model_factor_zero_is_refused(tmp_path, capsys):
     path = tmp_path / "s.toml"
     path.write_text(BASE + "\n[montecarlo]\nn = 4\n[montecarlo.model_error]\nrange = [0, 0]\n")

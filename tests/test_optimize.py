@@ -8,6 +8,7 @@ the compiled programs are shared between tests through module-level fixtures.
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import hypothesis.extra.numpy as hnp
 import hypothesis.strategies as st
@@ -442,3 +443,9 @@ def test_cli_tune_writes_a_loadable_tuned_toml_and_resumes(tmp_path):
     assert cli.main(args) == 2  # an existing run is not overwritten without --resume
     assert cli.main([*args[:5], "3", *args[6:], "--resume"]) == 0
     assert len((out / "log.csv").read_text().splitlines()) == 1 + 4  # header, steps 0..3
+    # One committed set: the manifest names every output, the checkpoint and log included.
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["command"] == "tune" and manifest["settings"]["steps"] == 3
+    assert set(manifest["files"]) == {"tuned.toml", "log.csv", "checkpoint.npz", "summary.json",
+                                      "loss.png", "membership.png", "surfaces.png",
+                                      "mc_histogram.png"}
