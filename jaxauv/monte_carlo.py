@@ -74,6 +74,9 @@ PERCENTILES = (5, 50, 95)
 
 DEFAULT_MEMORY_BUDGET = 1 << 30  # bytes per chunk
 MAX_MEMORY_BUDGET_MIB = float(1 << 30)  # --memory-budget: 1 PiB, beyond any device
+# The results of a study live in host memory: at most this much (n x host_bytes_per_realisation).
+MAX_HOST_BYTES = 16 << 30
+HOST_DRAW_VALUES = 32  # realised random values a realisation records, at most (draws)
 DEFAULT_MAX_CHUNK = 1024  # realisations; keeps the progress bar moving on long studies
 DEFAULT_TRAJECTORY_POINTS = 500  # downsampled samples kept when ``downsample`` is not given
 # Device memory of one realisation in a chunk, from XLA's memory analysis of the compiled
@@ -548,7 +551,23 @@ def _options(scenario, n, trajectories, downsample, devices, key=None, settle_th
         downsample = max(1, -(-scenario.n_samples // DEFAULT_TRAJECTORY_POINTS))
     if not _is_int(downsample) or downsample < 1:
         raise ValueError(f"downsample is {downsample!r}; expected a positive integer")
+    host = n * host_bytes_per_realisation(scenario.n_samples, int(downsample), fields)
+    if host > MAX_HOST_BYTES:
+        raise ValueError(
+            f"n is {n}: the results would take an estimated {host / 2**30:.3g} GiB of host "
+            f"memory ({host // n:,} bytes a realisation: metrics, draws and "
+            f"{', '.join(fields) or 'no'} trajectories every {int(downsample)} samples); expected "
+            f"at most {MAX_HOST_BYTES / 2**30:g} GiB: fewer realisations or a coarser downsample"
+        )
     return fields, int(downsample), _mesh(devices)
+
+
+def host_bytes_per_realisation(n_samples: int, downsample: int, fields: Sequence[str]) -> int:
+    """Host memory [bytes] one realisation's results take: the metrics and status (float64
+    and int), the draws (at most ``HOST_DRAW_VALUES``) and the kept trajectory samples."""
+    width = {"error_norm": 1, "state": 10}
+    kept = -(-n_samples // downsample) * sum(width[f] for f in fields)
+    return 8 * (len(METRICS) + 3 + HOST_DRAW_VALUES + kept)
 
 
 def _checked_chunk(chunk_size, n, n_devices, estimate, memory_budget_bytes):

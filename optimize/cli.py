@@ -197,7 +197,11 @@ def _tune_and_write(args, config, scenario, out, run_outputs, output_failure) ->
             segment=args.segment, out=out, resume=args.resume, progress=True,
         )
     except ValueError as err:
-        raise CommandError(str(err)) from None
+        message = str(err)
+        for name, flag in (("validation_size", "--validation-size"), ("batch_size", "--batch")):
+            if message.startswith(f"{name} is"):  # the Python name, as the user wrote the flag
+                message = message.replace(name, flag)
+        raise CommandError(message) from None
     except OSError as err:  # a checkpoint that could not be written (full disk)
         raise output_failure(err, out) from None
 

@@ -66,6 +66,7 @@ LOG_FIELDS = (
 )
 VALIDATION_FIELDS = ("loss", "bad", "mse", "mae", "control_effort")  # per member, (N,)
 MAX_STEPS = 10_000_000  # optimizer steps of one run
+MAX_BATCH_BYTES = 16 << 30  # device memory of one batch of realisations run at once
 
 
 def _validation_template(n: int) -> dict:
@@ -219,6 +220,20 @@ def _check_counts(**counts: tuple[Any, int, int]) -> None:
             raise ValueError(f"{name} is {value!r}; expected an integer in {lo} ... {hi}")
 
 
+def check_batch_memory(name: str, size: int, base: Scenario, spec: UncertaintySpec) -> None:
+    """Refuse a batch whose realisations, run at once, need more than ``MAX_BATCH_BYTES`` of
+    device memory by the Monte Carlo engine's estimate (``bytes_per_realisation``)."""
+    from jaxauv.monte_carlo import bytes_per_realisation
+
+    per = bytes_per_realisation(base, spec)
+    if size * per > MAX_BATCH_BYTES:
+        raise ValueError(
+            f"{name} is {size}: its realisations run at once and need an estimated "
+            f"{size * per / 2**30:.3g} GiB ({per:,} bytes each); expected at most "
+            f"{MAX_BATCH_BYTES / 2**30:g} GiB, i.e. {name} <= {MAX_BATCH_BYTES // per:,}"
+        )
+
+
 def make_setup(
     scenario: Scenario,
     targets: str | Iterable[str],
@@ -247,6 +262,7 @@ def make_setup(
     validation_spec = validation_uncertainty if validation_uncertainty is not None else train_spec
     key_data = np.asarray(jax.random.key_data(as_key(key)))
     validation_base = with_duration(base, validation_duration)
+    check_batch_memory("validation_size", validation_size, validation_base, validation_spec)
     validation_batch, _ = sample_scenarios(
         validation_base, validation_spec, stream_key(key, VALIDATION_STREAM), validation_size
     )
@@ -451,6 +467,7 @@ def tune(
     )
     if count(setup.mask) == 0:
         raise ValueError(f"targets {targets!r} select nothing to tune")
+    check_batch_memory("batch_size", batch_size, setup.train_base, setup.train_spec)
     initial_raw = setup.space.encode()
     trainable, frozen = partition(initial_raw, setup.mask)
     opt_state = optimizer.init(trainable)

@@ -188,6 +188,7 @@ def test_python_entry_points_get_the_same_checks(tmp_path):
         ({"memory_budget_bytes": float("inf")}, "memory_budget_bytes is inf"),
         ({"memory_budget_bytes": 10}, "one realisation needs an estimated"),
         ({"settle_threshold": float("nan")}, "settle_threshold is nan"),
+        ({"n": 9_000_000, "trajectories": "state", "downsample": 1}, "GiB of host memory"),
     ):
         call = {"n": 4, "key": 0} | kwargs
         with pytest.raises(ValueError, match=match):
@@ -278,6 +279,9 @@ def test_montecarlo_model_factor_zero_is_refused(tmp_path, capsys):
         (["--batch", "0"], ["--batch is 0"]),
         (["--steps", "-1"], ["--steps is -1"]),
         (["--targets", "gains", "--segment", "0"], ["--segment is 0"]),
+        (["--validation-size", "9000000"], ["--validation-size is 9000000", "GiB",
+                                            "--validation-size <="]),
+        (["--batch", "9000000", "--validation-size", "2"], ["--batch is 9000000", "GiB"]),
     ],
     ids=lambda x: " ".join(x)[:30] if isinstance(x, list) else None,
 )
