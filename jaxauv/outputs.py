@@ -307,6 +307,12 @@ class RunOutputs:
         """
         try:
             files = {}
+            for p in self.staging.iterdir():  # each name must be free for a file to replace
+                target = self.directory / p.name
+                if target.is_dir() and not target.is_symlink():
+                    raise OutputError(
+                        errno.EISDIR, f"cannot write {target}: a directory is in the way"
+                    )
             for name in self._kept:
                 p = self.directory / name
                 files[name] = {"bytes": p.stat().st_size, "sha256": _sha256(p)}

@@ -367,6 +367,21 @@ def test_a_new_set_replaces_the_old_one_as_a_whole(tmp_path):
     assert _assert_consistent(tmp_path)["settings"] == {"run": 2}
 
 
+def test_a_directory_in_the_way_fails_the_commit_before_anything_moves(tmp_path):
+    with outputs.RunOutputs(tmp_path, "simulate", {"run": 1}) as run:
+        run.write_text("a.txt", "1")
+        run.commit()
+    (tmp_path / "b.txt").mkdir()
+    with outputs.RunOutputs(tmp_path, "simulate", {"run": 2}) as run:
+        run.write_text("a.txt", "2")
+        run.write_text("b.txt", "2")
+        with pytest.raises(outputs.OutputError, match=r"b\.txt: a directory is in the way"):
+            run.commit()
+    (tmp_path / "b.txt").rmdir()
+    assert _assert_consistent(tmp_path)["settings"] == {"run": 1}
+    assert (tmp_path / "a.txt").read_text() == "1"
+
+
 def test_an_aborted_run_leaves_the_earlier_one(tmp_path):
     with outputs.RunOutputs(tmp_path, "simulate", {"run": 1}) as run:
         run.write_text("a.txt", "1")
