@@ -536,6 +536,10 @@ def _is_int(x) -> bool:
 
 
 def _options(scenario, n, trajectories, downsample, devices, key=None, settle_threshold=1.0):
+    from jaxauv.scenario_file import check_samples
+
+    # A Scenario built in Python has not been through a scenario file's checks.
+    check_samples("the scenario's duration", scenario.duration, float(scenario.control_period))
     if not _is_int(n) or not 1 <= n <= unc.MAX_N:
         raise ValueError(f"n is {n!r}; expected an integer in 1 ... {unc.MAX_N} (realisations)")
     if _is_int(key) and not 0 <= key <= unc.MAX_SEED:

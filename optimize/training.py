@@ -251,6 +251,8 @@ def make_setup(
     """Build the ``Setup`` shared by ``tune`` and the derivative-free tuner (arguments as
     ``tune``'s)."""
     _check_counts(validation_size=(validation_size, 1, MAX_N))
+    # A Scenario built in Python has not been through a scenario file's checks.
+    check_samples("the scenario's duration", scenario.duration, float(scenario.control_period))
     if _is_int(key) and not 0 <= key <= MAX_SEED:
         raise ValueError(f"key is {key!r}; expected a seed in 0 ... {MAX_SEED} (32 bits)")
     probe = ParameterSpace.of(scenario, rules)

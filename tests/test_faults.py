@@ -193,6 +193,14 @@ def test_python_entry_points_get_the_same_checks(tmp_path):
         call = {"n": 4, "key": 0} | kwargs
         with pytest.raises(ValueError, match=match):
             jaxauv.montecarlo(scenario, call.pop("n"), call.pop("key"), **call)
+    # A scenario built in Python, without a file's checks, is bounded all the same.
+    endless = jaxauv.paper_scenario("tanh", "pid1", duration=1e12)
+    with pytest.raises(ValueError, match="the scenario's duration is 1000000000000.0 s"):
+        jaxauv.montecarlo(endless, 4, 0)
+    import optimize
+
+    with pytest.raises(ValueError, match="the scenario's duration is 1000000000000.0 s"):
+        optimize.tune(endless, "gains", steps=1, batch_size=1, validation_size=1)
 
 
 def test_an_explicit_chunk_is_capped_at_n():
