@@ -1,6 +1,7 @@
-"""The ``jaxauv`` command line: ``jaxauv simulate SCENARIO.toml --out DIR`` and plugged-in commands.
+"""The ``jaxauv`` command line: ``jaxauv simulate SCENARIO --out DIR`` and plugged-in commands.
 
-``jaxauv simulate`` runs one scenario file (SPEC §9) and writes, into ``DIR``:
+``jaxauv simulate`` runs one scenario file (SPEC §9), or a shipped scenario given by name
+(``jaxauv scenarios`` lists them), and writes, into ``DIR``:
 
 - ``trajectory.npz``: the ``Trajectory`` fields ``t, state, s, error, tau, gains`` and
   ``status_diverged``, ``status_first_bad``;
@@ -70,8 +71,7 @@ SPEED_NAMES = ("u", "v", "w", "q", "r", "U")
 # Fraction of the (valid part of the) run over which metrics.json averages the speeds: the
 # settled values that SPEC §8 compares with the paper's §4.2.
 SETTLED_FRACTION = 0.1
-
-
+SCENARIO_HELP = "scenario file, or the name of a shipped scenario (listed by `jaxauv scenarios`)"
 OUTPUT_ERROR = 1  # the exit status when an output cannot be written (full disk, permissions)
 
 
@@ -130,8 +130,8 @@ def load_config_file(path: str | pathlib.Path, duration: float | None = None) ->
         if duration is not None:
             config["duration"] = duration
             config = validate(config, source=f"{path} with --duration {duration!r}")
-    except FileNotFoundError:
-        raise CommandError(f"scenario file not found: {path}") from None
+    except FileNotFoundError as err:  # the message lists the shipped scenarios
+        raise CommandError(f"scenario file not found: {_one_line(str(err))}") from None
     except ValueError as err:  # tomllib.TOMLDecodeError is a ValueError too
         raise CommandError(_one_line(str(err))) from None
     except OSError as err:
@@ -227,19 +227,23 @@ def run_metrics(scenario, trajectory, compile_time: float, run_time: float) -> d
     }
 
 
-def timed_simulate(scenario):
+def timed_simulate(scenario, log=None):
     """``(trajectory, compile_time, run_time)`` [s] of ``jaxauv.simulate(scenario)``.
 
     Compiles ahead of time so that the two are measured apart; the program is the one
-    ``simulate`` itself would run.
+    ``simulate`` itself would run. ``log`` (as :func:`_stderr_log`'s) is told each time.
     """
     from jaxauv.closed_loop import simulate
 
     start = time.perf_counter()
     compiled = simulate.lower(scenario).compile()
     compiled_at = time.perf_counter()
+    if log is not None:
+        log(f" compiled in {compiled_at - start:.1f} s; running ...", prefix=False, end="")
     trajectory = jax.block_until_ready(compiled(scenario))
     done = time.perf_counter()
+    if log is not None:
+        log(f" {done - compiled_at:.2f} s", prefix=False)
     return jax.tree_util.tree_map(np.asarray, trajectory), compiled_at - start, done - compiled_at
 
 
@@ -278,7 +282,9 @@ def simulate_command(args: argparse.Namespace) -> int:
     out = pathlib.Path(args.out)
     settings = {"scenario": str(args.scenario), "duration": args.duration, "name": scenario.name}
     with start_outputs(out, "simulate", settings) as run:
-        trajectory, compile_time, run_time = timed_simulate(scenario)
+        log = _stderr_log("simulate")
+        log(f"compiling {scenario.name} ({scenario.n_samples} samples) ...", end="")
+        trajectory, compile_time, run_time = timed_simulate(scenario, log)
         summary = run_metrics(scenario, trajectory, compile_time, run_time)
         try:
             run.savez(
@@ -290,13 +296,28 @@ def simulate_command(args: argparse.Namespace) -> int:
                 ),
             )
             run.write_json("metrics.json", summary)
+            log(f"writing {len(FIGURES)} figures ...", end="")
+            start = time.perf_counter()
             write_figures(run, scenario, [(scenario.name, trajectory)])
+            log(f" {time.perf_counter() - start:.1f} s", prefix=False)
             run.commit()
         except OSError as err:
+            log(" failed", prefix=False)  # end the open progress line: the error has its own
             raise output_failure(err, out) from None
 
     print(_summary_text(summary, out))
     return 0
+
+
+def _stderr_log(command: str):
+    """``log(message, end="\\n", prefix=True)``: progress of ``jaxauv <command>`` on stderr
+    (stdout keeps the results)."""
+
+    def log(message: str, end: str = "\n", prefix: bool = True) -> None:
+        head = f"{PROG} {command}: " if prefix else ""
+        print(head + message, end=end, file=sys.stderr, flush=True)
+
+    return log
 
 
 def _summary_text(m: dict, out: pathlib.Path) -> str:
@@ -321,13 +342,34 @@ def _register_simulate(subparsers) -> None:
         description="Run one scenario file (SPEC §9) and write trajectory.npz, metrics.json and "
         f"the figures {', '.join(f + '.png' for f in FIGURES)} into the output directory.",
     )
-    p.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file")
+    p.add_argument("scenario", metavar="SCENARIO", help=SCENARIO_HELP)
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
     p.add_argument(
         "--duration", type=float, metavar="D",
         help="run for D seconds instead of the file's duration",
     )
     p.set_defaults(func=simulate_command)
+
+
+def scenarios_command(args: argparse.Namespace) -> int:
+    """``jaxauv scenarios``: the shipped scenarios, one line each."""
+    from jaxauv.shipped import shipped_descriptions
+
+    described = shipped_descriptions()
+    width = max(map(len, described))
+    for name, description in described.items():
+        print(f"{name:<{width}}  {description}".rstrip())
+    return 0
+
+
+def _register_scenarios(subparsers) -> None:
+    p = subparsers.add_parser(
+        "scenarios",
+        help="list the shipped scenarios, which every command accepts by name",
+        description="List the scenario files shipped with jaxauv. Every command that takes "
+        "a scenario file also takes one of these names, from any directory.",
+    )
+    p.set_defaults(func=scenarios_command)
 
 
 # ----------------------------------------------------------------------------- registry
@@ -372,6 +414,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     _register_simulate(subparsers)
+    _register_scenarios(subparsers)
     for module_name in BUILTIN_COMMAND_MODULES:
         _register_builtin(subparsers, module_name)
     _register_entry_points(subparsers)

@@ -10,9 +10,9 @@ import pytest
 
 import jaxauv
 from jaxauv import closed_loop, metrics
-from jaxauv.scenario import paper_scenario, stack
+from jaxauv.scenario import paper_config, paper_scenario, stack
 
-SCENARIOS = Path(__file__).parents[1] / "experiments" / "scenarios"
+SCENARIOS = Path(__file__).parents[1] / "jaxauv" / "scenarios"
 
 
 @pytest.fixture(scope="module")
@@ -135,6 +135,20 @@ def test_diverging_member_is_flagged_and_others_exact():
         np.testing.assert_allclose(batch.state[i], alone.state, rtol=1e-12, atol=1e-12)
 
 
+def test_theta_limit_is_the_scenario_setting():
+    """The file's ``theta_limit`` (default 1.5 rad) is the pitch that flags divergence: a limit
+    below the run's peak |θ| flags the run at the first sample past it, the default does not."""
+    config = paper_config("tanh", "pid1") | {"duration": 20.0}
+    assert jaxauv.build_scenario(config).theta_limit == closed_loop.THETA_LIMIT == 1.5
+    free = jaxauv.simulate(jaxauv.build_scenario(config))
+    peak = float(np.max(np.abs(np.asarray(free.state)[:, 3])))
+    assert not bool(free.status.diverged) and peak > 0.05
+    limited = jaxauv.simulate(jaxauv.build_scenario(config | {"theta_limit": 0.8 * peak}))
+    assert bool(limited.status.diverged)
+    first = int(np.argmax(np.abs(np.asarray(free.state)[:, 3]) >= 0.8 * peak))
+    assert int(limited.status.first_bad) == first
+
+
 def test_summary_equals_trajectory_metrics():
     scenario = paper_scenario("ellipse", "bs2", duration=20.0)
     tr = jaxauv.simulate(scenario)
@@ -155,3 +169,19 @@ def test_program_size_does_not_grow_with_horizon():
         hlo = jaxauv.simulate.lower(scenario).as_text()
         sizes.append(len(hlo.replace(str(scenario.n_samples), "")))
     assert abs(sizes[0] - sizes[1]) < 200, sizes
+
+
+def test_batch_varying_one_plant_mass_only():
+    """A batch whose members differ in plant.m11 alone (the other masses shared, kept once
+    with a lane axis of 1) runs under the paper disturbance, which scales with every mass,
+    and each member equals its own run."""
+    base = jaxauv.paper_scenario("ellipse", "pid1", duration=1.0)
+    members = [
+        dataclasses.replace(base, plant=dataclasses.replace(base.plant, m11=base.plant.m11 * f))
+        for f in (0.8, 1.25)
+    ]
+    batch = jaxauv.summarize_batch(stack(members))
+    for i, member in enumerate(members):
+        alone = jaxauv.summarize(member)
+        np.testing.assert_allclose(batch.mse[i], alone.mse, rtol=1e-12)
+    assert batch.mse[0] != batch.mse[1]
