@@ -396,9 +396,18 @@ def _register_entry_points(subparsers) -> None:
             )
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser with its usage errors on one line (``prog: error: message (see
+    prog --help)``), exit status 2, like every other refusal; subcommands' parsers too."""
+
+    def error(self, message: str):
+        line = f"{self.prog}: error: {_one_line(message)} (see {self.prog} --help)"
+        self.exit(USAGE_ERROR, line + "\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``jaxauv`` parser with ``simulate``, the built-in command modules and plugins."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog=PROG,
         description="Differentiable AUV 3D path-following simulator (Xiang, Yu, Zhang 2017).",
     )
@@ -428,8 +437,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return USAGE_ERROR
     args.argv = list(sys.argv[1:] if argv is None else argv)  # e.g. to print a resume command
+    from jaxauv.interrupts import exit_on_signal
+
     try:
-        return int(args.func(args))
+        # From here a signal ends the command at once, whatever it is doing (a command that
+        # knows more, such as tune naming its checkpoint, says so in a block of its own).
+        with exit_on_signal(f"{PROG} {args.command}", lambda: "stopped"):
+            return int(args.func(args))
     except CommandError as err:
         print(f"{PROG} {args.command}: error: {_one_line(str(err))}", file=sys.stderr)
         return getattr(err, "exit_status", USAGE_ERROR)

@@ -22,6 +22,9 @@ from collections.abc import Callable, Iterator
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _STOP = 0  # written by the main thread itself to stop the watcher; no signal is 0
+_starting: contextlib.AbstractContextManager | None = None
+_is_command = False  # this process is the `jaxauv` command (guard_start saw it)
+_depth = 0  # exit_on_signal blocks open
 
 
 def _ignore(signum, frame) -> None:
@@ -29,7 +32,9 @@ def _ignore(signum, frame) -> None:
 
 
 @contextlib.contextmanager
-def exit_on_signal(command: str, message: Callable[[], str]) -> Iterator[None]:
+def exit_on_signal(
+    command: str, message: Callable[[], str], *, _guard_block: bool = False
+) -> Iterator[None]:
     """Within the block, SIGINT or SIGTERM ends the process within a fraction of a second.
 
     Args:
@@ -42,10 +47,14 @@ def exit_on_signal(command: str, message: Callable[[], str]) -> Iterator[None]:
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    stop_starting()
+    # A signal the process was started ignoring (SIGINT of a job started with `&` or nohup)
+    # stays ignored, as the shell asked.
+    handled = [s for s in SIGNALS if signal.getsignal(s) is not signal.SIG_IGN]
     read_fd, write_fd = os.pipe()
     os.set_blocking(write_fd, False)
     previous_fd = signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
-    previous = {s: signal.signal(s, _ignore) for s in SIGNALS}
+    previous = {s: signal.signal(s, _ignore) for s in handled}
 
     def watch() -> None:
         while True:  # other signals with Python handlers write to the pipe too
@@ -53,7 +62,7 @@ def exit_on_signal(command: str, message: Callable[[], str]) -> Iterator[None]:
             signum = data[0] if data else _STOP
             if signum == _STOP:
                 return
-            if signum in SIGNALS:
+            if signum in previous:
                 break
         name = signal.Signals(signum).name
         try:
@@ -67,9 +76,13 @@ def exit_on_signal(command: str, message: Callable[[], str]) -> Iterator[None]:
 
     watcher = threading.Thread(target=watch, name="exit-on-signal", daemon=True)
     watcher.start()
+    global _depth
+    counted = 0 if _guard_block else 1  # the command's own guard is not a block of work
+    _depth += counted
     try:
         yield
     finally:
+        _depth -= counted
         for s, handler in previous.items():
             signal.signal(s, handler)
         signal.set_wakeup_fd(previous_fd)
@@ -79,3 +92,34 @@ def exit_on_signal(command: str, message: Callable[[], str]) -> Iterator[None]:
         os.close(read_fd)
         os.close(write_fd)
         sys.stderr.flush()
+        if counted and _is_command and _depth == 0 and _starting is None:
+            # The command's work is done; a signal while Python shuts down must not raise
+            # KeyboardInterrupt in a finaliser either.
+            _guard("jaxauv", "stopped after its work")
+
+
+def guard_start(argv0: str) -> None:
+    """When this process is the ``jaxauv`` command (``argv0``'s name), end it at a signal
+    while it imports JAX (seconds), until :func:`exit_on_signal` takes over: Python's own
+    handler would raise KeyboardInterrupt there, which JAX's import can swallow (in a garbage
+    collector callback, where exceptions are ignored) and the command would run on."""
+    global _is_command
+    if os.path.basename(argv0) != "jaxauv" or _starting is not None:
+        return
+    _is_command = True
+    _guard("jaxauv", "stopped while starting")
+
+
+def _guard(command: str, text: str) -> None:
+    global _starting
+    guard = exit_on_signal(command, lambda: text, _guard_block=True)
+    guard.__enter__()  # before it is recorded: entering calls stop_starting itself
+    _starting = guard
+
+
+def stop_starting() -> None:
+    """End :func:`guard_start`'s handling (its handlers and watcher), if it is on."""
+    global _starting
+    starting, _starting = _starting, None
+    if starting is not None:
+        starting.__exit__(None, None, None)
