@@ -308,15 +308,30 @@ def simulate_command(args: argparse.Namespace) -> int:
     return 0
 
 
+# Whether the last progress message on stderr left its line open (``end=""``), so that an
+# error printed next starts a line of its own.
+_open_line = False
+
+
 def _stderr_log(command: str):
     """``log(message, end="\\n", prefix=True)``: progress of ``jaxauv <command>`` on stderr
     (stdout keeps the results)."""
 
     def log(message: str, end: str = "\n", prefix: bool = True) -> None:
+        global _open_line
         head = f"{PROG} {command}: " if prefix else ""
         print(head + message, end=end, file=sys.stderr, flush=True)
+        _open_line = not end.endswith("\n")
 
     return log
+
+
+def _close_open_line() -> None:
+    """End a progress line left open, so that what is printed next starts its own line."""
+    global _open_line
+    if _open_line:
+        print(file=sys.stderr, flush=True)
+        _open_line = False
 
 
 def _summary_text(m: dict, out: pathlib.Path) -> str:
@@ -445,9 +460,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         with exit_on_signal(f"{PROG} {args.command}", lambda: "stopped"):
             return int(args.func(args))
     except CommandError as err:
+        _close_open_line()
         print(f"{PROG} {args.command}: error: {_one_line(str(err))}", file=sys.stderr)
         return getattr(err, "exit_status", USAGE_ERROR)
     except KeyboardInterrupt:
+        _close_open_line()
         print(f"{PROG} {args.command}: interrupted", file=sys.stderr)
         return 130
 

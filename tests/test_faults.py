@@ -50,8 +50,9 @@ def _run_main(argv, capsys) -> tuple[int, str, str]:
 
 
 def _assert_one_line(err: str, command: str, *parts: str) -> str:
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
+    """The error is stderr's last line, one line; progress lines may come before it."""
+    lines = err.strip().splitlines()[-1:]
+    assert [line for line in err.splitlines() if ": error: " in line] == lines, err
     assert "Traceback" not in err
     assert lines[0].startswith(f"jaxauv {command}: error: "), err
     for part in parts:
