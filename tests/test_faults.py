@@ -50,16 +50,14 @@ def _run_main(argv, capsys) -> tuple[int, str, str]:
 
 
 def _assert_one_line(err: str, command: str, *parts: str) -> str:
-    """The error is one line of its own, the last on stderr (progress lines may come before
-    it), and there is no traceback."""
-    lines = err.strip().splitlines()
-    assert "Traceback" not in err, err
-    errors = [line for line in lines if ": error: " in line]
-    assert len(errors) == 1 and lines[-1] == errors[0], err
-    assert errors[0].startswith(f"jaxauv {command}: error: "), err
+    """The error is stderr's last line, one line; progress lines may come before it."""
+    lines = err.strip().splitlines()[-1:]
+    assert [line for line in err.splitlines() if ": error: " in line] == lines, err
+    assert "Traceback" not in err
+    assert lines[0].startswith(f"jaxauv {command}: error: "), err
     for part in parts:
-        assert part in errors[0], f"{part!r} not in {errors[0]!r}"
-    return errors[0]
+        assert part in lines[0], f"{part!r} not in {lines[0]!r}"
+    return lines[0]
 
 
 # --------------------------------------------------------------------------------------------
