@@ -680,25 +680,25 @@ def _kind_of(mode: int) -> str:
     return next((what for test, what in _FILE_KINDS if test(mode)), "not a regular file")
 
 
-def _read_bounded(p: pathlib.Path) -> bytes:
+def _read_bounded(p: pathlib.Path, what: str = "scenario file") -> bytes:
     """The bytes of regular file ``p``, at most ``MAX_FILE_BYTES``; never blocks on a FIFO or
     a device: those are refused from ``stat`` before they are opened."""
     try:
         before = os.stat(p)
     except FileNotFoundError:
-        raise FileNotFoundError(f"{p}: no such scenario file") from None
+        raise FileNotFoundError(f"{p}: no such {what}") from None
     if not stat.S_ISREG(before.st_mode):
         raise ValueError(
-            f"{p}: is {_kind_of(before.st_mode)}; expected a scenario file (a regular .toml file)"
+            f"{p}: is {_kind_of(before.st_mode)}; expected a {what} (a regular .toml file)"
         )
-    limit = f"expected a scenario file of at most {_bytes(MAX_FILE_BYTES)}"
+    limit = f"expected a {what} of at most {_bytes(MAX_FILE_BYTES)}"
     if before.st_size > MAX_FILE_BYTES:
         raise ValueError(f"{p}: is {_bytes(before.st_size)}; {limit}")
     # O_NONBLOCK: should the path have become a FIFO since stat, open must not wait for a writer.
     fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
     with os.fdopen(fd, "rb") as f:
         if not stat.S_ISREG(os.fstat(fd).st_mode):
-            raise ValueError(f"{p}: is not a regular file; expected a scenario file (.toml)")
+            raise ValueError(f"{p}: is not a regular file; expected a {what} (.toml)")
         data = f.read(MAX_FILE_BYTES + 1)
     if len(data) > MAX_FILE_BYTES:
         raise ValueError(f"{p}: is over {_bytes(MAX_FILE_BYTES)}; {limit}")
@@ -761,9 +761,20 @@ def _table_depth(value: Any) -> int:
     return deepest
 
 
-def _read_toml(path: str | os.PathLike) -> dict:
+def read_toml(path: str | os.PathLike, what: str = "scenario file") -> dict:
+    """A TOML file read within bounds: a regular file (never a FIFO or device), at most
+    ``MAX_FILE_BYTES``, UTF-8, nested at most ``MAX_NESTING`` deep.
+
+    Args:
+        path: the file.
+        what: what the file is, for the messages (``"calibration file"``).
+
+    Raises:
+        FileNotFoundError: no such file.
+        ValueError: any other problem, one line starting with the path.
+    """
     p = pathlib.Path(path)
-    data = _read_bounded(p)
+    data = _read_bounded(p, what)
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as err:
@@ -842,7 +853,7 @@ def load_config(
     """
     source = str(path)  # as given: a shipped scenario's messages start with its name
     path = shipped.resolve(path)
-    raw = _read_toml(path)
+    raw = read_toml(path)
     if isinstance(raw, dict) and "name" not in raw:
         raw["name"] = pathlib.Path(path).stem
     if isinstance(raw, dict) and (overrides or duration is not None):

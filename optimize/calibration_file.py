@@ -42,12 +42,7 @@ import math
 import pathlib
 from typing import Any
 
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib
-
-from jaxauv.scenario_file import load_config
+from jaxauv.scenario_file import load_config, read_toml
 
 # Leaf → (controller kinds that have it, its dotted key in a scenario file).
 LEAVES: dict[str, tuple[tuple[str, ...], str]] = {
@@ -446,13 +441,8 @@ def _choices(problems: list, raw: Any, runs: list[RunSpec]) -> tuple[float, ...]
 
 def read_calibration(path: str | pathlib.Path) -> dict:
     """The calibration file as TOML (no checks beyond the syntax)."""
-    p = pathlib.Path(path)
-    try:
-        return tomllib.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{p}: no such calibration file") from None
-    except tomllib.TOMLDecodeError as err:
-        raise ValueError(f"{p}: not valid TOML: {err}") from None
+    # Bounded like a scenario file: no FIFO or device, no huge or deeply nested file.
+    return read_toml(path, what="calibration file")
 
 
 def load_calibration(path: str | pathlib.Path) -> CalibrationSpec:

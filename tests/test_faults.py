@@ -166,6 +166,19 @@ def test_non_regular_files_are_refused_without_blocking(tmp_path, capsys):
         _assert_one_line(err, "simulate", str(path), kind)
 
 
+def test_calibration_files_are_read_within_the_same_bounds(tmp_path, capsys):
+    fifo = tmp_path / "fifo.toml"
+    os.mkfifo(fifo)
+    deep = tmp_path / "deep.toml"
+    deep.write_text("x = " + "[" * 5000 + "]" * 5000)
+    for path, part in ((fifo, "a named pipe"), ("/dev/zero", "a character device"),
+                       (deep, "nest 5000 deep")):
+        argv = ["calibrate", str(path), "--out", str(tmp_path / "o")]
+        code, _, err = _run_main(argv, capsys)
+        assert code == 2
+        _assert_one_line(err, "calibrate", str(path), part)
+
+
 def test_python_entry_points_get_the_same_checks(tmp_path):
     import jaxauv
     from jaxauv.scenario_file import validate
