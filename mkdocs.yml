@@ -82,6 +82,7 @@ nav:
   - Tuning: tuning.md
   - Reproducing the paper: reproduction.md
   - Performance: performance.md
+  - Reliability: reliability.md
   - Notebooks:
       - Monte Carlo robustness study: notebooks/montecarlo.ipynb
   - API reference:
