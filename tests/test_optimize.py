@@ -450,6 +450,12 @@ def test_cli_tune_writes_a_loadable_tuned_toml_and_resumes(tmp_path, capsys):
     err = capsys.readouterr().err
     assert f"tune: resuming from step 2 of {out / 'checkpoint.npz'}" in err
     assert "running to step 3" in err
+    # One committed set: the manifest names every output, the checkpoint and log included.
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["command"] == "tune" and manifest["settings"]["steps"] == 3
+    assert set(manifest["files"]) == {"tuned.toml", "log.csv", "checkpoint.npz", "summary.json",
+                                      "loss.png", "membership.png", "surfaces.png",
+                                      "mc_histogram.png"}
 
 
 # --------------------------------------------------------------------------------------------
