@@ -120,6 +120,7 @@ def test_gain_gradient_keeps_only_the_schedulers_partials(defuzz):
     assert files["jaxauv/fuzzy.py"] == 18, files
 
 
+@pytest.mark.slow  # a subprocess that compiles and profiles two gradients
 @pytest.mark.parametrize("controller", ["fuzzy", "pid2"])
 def test_profile_loops_attributes_the_gradients_two_loops(controller):
     """``experiments/profile_loops.py``, which the README's account of the gradient's cost

@@ -60,6 +60,7 @@ def quick_run(tmp_path_factory):
     return status, out, stderr.getvalue()
 
 
+@pytest.mark.slow  # the whole quick study, once for these tests
 def test_quick_run_writes_every_output(quick_run):
     status, out, stderr = quick_run
     assert status == 0, stderr
@@ -80,6 +81,7 @@ def test_quick_run_writes_every_output(quick_run):
         assert f"({name})" in report
 
 
+@pytest.mark.slow  # the whole quick study, once for these tests
 def test_quick_run_progress_and_total_time_on_stderr(quick_run):
     _, _, stderr = quick_run
     lines = [line for line in stderr.splitlines() if line.startswith("reproduce: [")]
@@ -94,6 +96,7 @@ def test_quick_run_progress_and_total_time_on_stderr(quick_run):
     assert "reproduce: total" in stderr.splitlines()[-1]
 
 
+@pytest.mark.slow  # the whole quick study, once for these tests
 def test_quick_run_table5_matches_the_paper(quick_run):
     _, out, _ = quick_run
     tables = json.loads((out / "tables.json").read_text(encoding="utf-8"))
@@ -110,6 +113,7 @@ def test_quick_run_table5_matches_the_paper(quick_run):
             assert variant["match"][i][k] is True
 
 
+@pytest.mark.slow  # the whole quick study, once for these tests
 def test_quick_run_reports_divergence_as_divergence(quick_run):
     """PID 2 diverges at ~11 s with SPEC's defaults (inside the 40 s quick horizon): it must be
     reported as diverged with its time, never as a number."""
