@@ -107,6 +107,17 @@ DEFAULTS: dict[str, Any] = {
     },
 }
 
+# The controller settings SPEC §8 chose where the paper prints none: the reference defaults
+# before the calibration of experiments/calibration/paper.toml. Named and kept so that earlier
+# results can be rerun: ``paper_config(..., defaults="previous")``.
+PREVIOUS_CONTROLLER: dict[str, Any] = {
+    "kp0": [0.5, 1.0, 1.0],
+    "ki0": [0.005, 0.002, 0.002],
+    "kd0": [0.1, 1.0, 1.0],
+    "backstepping": {"c_theta": 0.6, "c_psi": 0.6, "k": [1000.0, 4000.0, 4000.0, 4000.0, 4000.0]},
+}
+DEFAULT_SETS = ("calibrated", "previous")
+
 PATH_DEFAULTS: dict[str, dict[str, Any]] = {
     "tanh": {"amplitude": 50.0, "rate": 0.02, "offset": 2.0, "depth": 0.0},
     "ellipse": {"radius": 60.0, "rate": 0.2618, "depth_amplitude": 1.0, "depth": 5.0},
@@ -245,9 +256,15 @@ PAPER_EXAMPLES = ("tanh", "ellipse")
 PAPER_CONTROLLERS = ("pid1", "pid2", "bs1", "bs2", "fuzzy")
 
 
-def paper_config(example: str, controller: str) -> dict:
+def paper_config(example: str, controller: str, defaults: str = "calibrated") -> dict:
     """Configuration of one of the paper's runs (SPEC §8): ``example`` in ("tanh", "ellipse"),
-    ``controller`` in ("pid1", "pid2", "bs1", "bs2", "fuzzy")."""
+    ``controller`` in ("pid1", "pid2", "bs1", "bs2", "fuzzy").
+
+    ``defaults="previous"`` writes out ``PREVIOUS_CONTROLLER`` (SPEC §8's chosen gains) in
+    place of the calibrated ``DEFAULTS``.
+    """
+    if defaults not in DEFAULT_SETS:
+        raise ValueError(f"defaults is {defaults!r}; expected one of {DEFAULT_SETS}")
     if example not in PAPER_EXAMPLES:
         raise ValueError(f"example is {example!r}; expected one of {PAPER_EXAMPLES}")
     if controller not in PAPER_CONTROLLERS:
@@ -264,6 +281,8 @@ def paper_config(example: str, controller: str) -> dict:
         "name": f"{example}_{controller}",
         "controller": {"kind": kind, "model": model},
     }
+    if defaults == "previous":
+        config["controller"] |= copy.deepcopy(PREVIOUS_CONTROLLER)
     if example == "tanh":
         config |= {
             "duration": 450.0,

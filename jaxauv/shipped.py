@@ -3,7 +3,8 @@
 ``jaxauv.load_scenario("ellipse_fuzzy")`` and ``jaxauv simulate ellipse_fuzzy --out DIR`` find
 ``jaxauv/scenarios/ellipse_fuzzy.toml`` from any working directory; an argument that names an
 existing file is always that file. ``jaxauv scenarios`` lists the names with the one-line
-``description`` each file gives.
+``description`` each file gives. ``previous/<name>`` is the same run with the defaults
+before the calibration (``jaxauv/scenarios/previous/``).
 """
 
 from __future__ import annotations
@@ -18,6 +19,9 @@ except ModuleNotFoundError:  # Python 3.10: the same parser, packaged separately
     import tomli as tomllib
 
 SUFFIX = ".toml"
+# The shipped files with the defaults before the calibration of issue 16, by name
+# ``previous/<name>`` (e.g. ``jaxauv simulate previous/tanh_pid2 --out DIR``).
+PREVIOUS = "previous"
 
 
 def _directory():
@@ -68,6 +72,9 @@ def resolve(path_or_name: str | os.PathLike):
     names = shipped_names()
     if str(path_or_name) in names:
         return _directory() / f"{path_or_name}{SUFFIX}"
+    previous = _directory() / PREVIOUS / f"{p.name}{SUFFIX}"
+    if p.parent == pathlib.Path(PREVIOUS) and p.name in names and previous.is_file():
+        return previous
     hint = f" (did you mean the shipped scenario {p.stem!r}?)" if p.stem in names else ""
     raise FileNotFoundError(
         f"{p}: no such scenario file, nor a shipped scenario{hint}; {_listing()}"

@@ -61,6 +61,18 @@ def test_paper_file_holds_paper_config(example, controller):
 
 
 @pytest.mark.parametrize(("example", "controller"), PAPER_RUNS)
+def test_previous_file_holds_the_previous_defaults(example, controller):
+    """``previous/<name>`` keeps the run with the gains before the calibration (issue 16)."""
+    name = f"{example}_{controller}"
+    loaded = load_config(SCENARIOS / "previous" / f"{name}.toml")
+    assert load_config(f"previous/{name}") == loaded  # loadable by name too
+    expected = validate(paper_config(example, controller, defaults="previous"))
+    assert loaded.pop("description").startswith("Previous defaults. Example ")
+    expected.pop("description")
+    assert loaded == expected
+
+
+@pytest.mark.parametrize(("example", "controller"), PAPER_RUNS)
 def test_paper_file_writes_every_run_value(example, controller):
     """Each file is complete on its own: nothing of the run comes from DEFAULTS silently."""
     raw = tomllib.loads((SCENARIOS / f"{example}_{controller}.toml").read_text())
