@@ -143,6 +143,276 @@ PAPER_STEADY_PRINTED = {"u": None, "v": "-0.52", "r": "0.03", "tau_r": "-1007", 
 PAPER_STEADY_STATE = {k: None if v is None else float(v) for k, v in PAPER_STEADY_PRINTED.items()}
 STEADY_UNITS = {"u": "m/s", "v": "m/s", "r": "rad/s", "tau_r": "N m", "U": "m/s"}
 
+
+# ----------------------------------------------------------------------------- claims, calibration
+
+# The robustness claim: in a Monte Carlo study the fuzzy PID fails in at most this fraction of
+# realisations, and at most ROBUST_MARGIN above PID 1's rate.
+ROBUST_RATE = 0.02
+ROBUST_MARGIN = 0.01
+# "Similar performance to PID 1" (§4.1): the fuzzy PID's MSE and MAE within this factor of PID 1's.
+SIMILAR = 0.10
+
+
+def backstepping_evidence(study: Study) -> dict:
+    """Per backstepping run of the paper (both models, both examples): ours with the
+    calibrated and the previous defaults (MSE, MAE, MSE/MAE², initial ‖ε‖, mean ‖ε‖ over the
+    second half, share of Σ‖ε‖² before ``TRANSIENT``) beside the paper's MSE/MAE² where it
+    prints the row. MSE/MAE² = E‖ε‖² / (E‖ε‖)² ≥ 1, with 1 only for a constant error norm."""
+    out = {}
+    for ex in EXAMPLES:
+        _, printed = PAPER_TABLES[ex]
+        for c in ("bs1", "bs2"):
+            entry = {"paper": None}
+            if c in printed:
+                mse, mae = printed[c]
+                entry["paper"] = {"mse": mse, "mae": mae, "ratio": mse / mae**2}
+            for which in ("paper", "previous"):
+                r = study.results.get((which, ex, c))
+                if r is None:
+                    continue
+                entry["ours" if which == "paper" else "previous"] = {
+                    **{k: r.get(k) for k in ("mse", "mae", "diverged", "initial_error",
+                                             "late_mean_error", "transient_share")},
+                    "ratio": None if r["diverged"] else r["mse"] / r["mae"] ** 2,
+                }
+            out[f"{ex}_{c}"] = entry
+    return out
+
+
+def _read_json(path: pathlib.Path) -> dict | None:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+
+
+def robustness_results(out: pathlib.Path) -> dict:
+    """The robustness studies' summaries found under ``out/robustness/<example>/``."""
+    found = {}
+    for ex in EXAMPLES:
+        summary = _read_json(out / "robustness" / ex / "summary.json")
+        if summary is not None:
+            found[ex] = summary
+    return found
+
+
+def calibration_results(out: pathlib.Path) -> tuple[dict, dict]:
+    """The calibrations found under ``out/calibration/<name>/`` (``calibrated.json``) by name,
+    and their backstepping screening (``screened_backstepping`` of ``candidates.json``)."""
+    found, screened = {}, {}
+    for path in sorted((out / "calibration").glob("*/calibrated.json")):
+        summary = _read_json(path)
+        if summary is None or summary.get("quick"):
+            continue
+        found[path.parent.name] = summary
+        candidates = _read_json(path.parent / "candidates.json")
+        if candidates is not None:
+            screened[path.parent.name] = screened_backstepping(candidates)
+    return found, screened
+
+
+def _ordering_status(c: dict) -> str:
+    return {"held": "holds", "not held": "does not hold"}.get(c["ours"], c["ours"])
+
+
+def paper_claims(tables: dict, robustness: dict) -> list[dict]:
+    """Every claim of the paper we test, with "holds" / "does not hold" and its numbers."""
+    claims = []
+    for ex, table in (("tanh", tables["table7"]), ("ellipse", tables["table8"])):
+        r = table["rows"]["pid2"]["ours"]
+        claims.append({
+            "claim": f"Table {7 if ex == 'tanh' else 8}: PID 2 converges ({ex})",
+            "status": "does not hold" if r["diverged"] else "holds",
+            "numbers": (f"diverged at t = {r['diverged_at_s']:.2f} s" if r["diverged"]
+                        else f"MSE {r['mse']:.4f}, MAE {r['mae']:.4f}"),
+        })
+    for c in tables["claims"]:
+        f, o = c["ours_fuzzy"], c["ours_other"]
+        claims.append({"claim": c["claim"], "status": _ordering_status(c),
+                       "numbers": f"fuzzy {_cell(f, 'mse')} / {_cell(f, 'mae')} vs "
+                                  f"{_cell(o, 'mse')} / {_cell(o, 'mae')} (MSE / MAE)"})
+    rows = tables["table7"]["rows"]
+    f, p1 = rows["fuzzy"]["ours"], rows["pid1"]["ours"]
+    if not (f["diverged"] or p1["diverged"]):
+        ratios = (f["mse"] / p1["mse"], f["mae"] / p1["mae"])
+        claims.append({
+            "claim": "§4.1: the fuzzy PID (inaccurate model) performs similarly to PID 1 "
+                     f"(accurate model), tanh; similar = MSE and MAE within {SIMILAR:.0%}",
+            "status": "holds" if all(abs(x - 1) <= SIMILAR for x in ratios) else "does not hold",
+            "numbers": f"fuzzy / PID 1: MSE × {ratios[0]:.3f}, MAE × {ratios[1]:.3f}",
+        })
+    for q in tables["qualitative_claims"]:
+        per = "; ".join(
+            f"{FLUCTUATION_MEASURES[m][0]} fuzzy {v['fuzzy']:.3g} vs "
+            + ", ".join(f"{LABELS[c]} {x:.3g}" for c, x in v["others"].items())
+            for m, v in q["per_measure"].items() if v["fuzzy"] is not None
+        )
+        claims.append({"claim": q["claim"], "status": _ordering_status({"ours": q["status"]}),
+                       "numbers": per or "—"})
+    ss = tables["steady_state"]
+    if ss.get("settled"):
+        agree = ss["agrees_to_printed_digits"]
+        checked = {k: v for k, v in agree.items() if v is not None}
+        claims.append({
+            "claim": "§4.2: ellipse steady state v = −0.52 m/s, r = 0.03 rad/s, τr = −1007 N m, "
+                     "U = 2.0 m/s (to the printed digits)",
+            "status": "holds" if all(checked.values()) else "does not hold",
+            "numbers": ", ".join(f"{k} = {ss['mean'][k]:.4g}" for k in checked),
+        })
+    me = tables["sensitivity"]["model_error"]
+    for ex in EXAMPLES:
+        conv = {c: sum(not r["diverged"] for r in me[ex][c]) for c in SWEPT_CONTROLLERS}
+        holds = conv["fuzzy"] >= max(conv["pid2"], conv["bs2"])
+        claims.append({
+            "claim": f"§4 (robustness to the model): the fuzzy PID tolerates controller-model "
+                     f"errors at least as well as PID 2 and Backstepping 2 ({ex}, converging "
+                     f"runs of the {len(me['factors'])}-point model-error sweep)",
+            "status": "holds" if holds else "does not hold",
+            "numbers": ", ".join(f"{LABELS[c]} {n}" for c, n in conv.items()),
+        })
+    for ex, summary in robustness.items():
+        rates = {k: v["failures"]["rate"] for k, v in summary["controllers"].items()}
+        fz, p1 = rates.get("Fuzzy PID"), rates.get("PID 1")
+        if fz is None or p1 is None:
+            continue
+        claims.append({
+            "claim": f"Title (robustness), {ex} Monte Carlo study (n = {summary['n']}, seed "
+                     f"{summary['seed']}): the fuzzy PID fails in ≤ {ROBUST_RATE:.0%} of "
+                     f"realisations and at most {ROBUST_MARGIN * 100:g} point above PID 1",
+            "status": "holds" if fz <= ROBUST_RATE and fz <= p1 + ROBUST_MARGIN
+            else "does not hold",
+            "numbers": ", ".join(f"{k} {v:.1%}" for k, v in rates.items()),
+        })
+    return claims
+
+
+def _fit_summary(t7: dict, t8: dict) -> list[str]:
+    """The summary's line on L over both tables, calibrated and previous defaults."""
+    fits = [t.get("fit_L", {}) for t in (t7, t8)]
+    if any(f.get("ours") is None for f in fits):
+        return []
+    ours = sum(f["ours"] for f in fits)
+    prev = None if any(f.get("previous") is None for f in fits) else sum(
+        f["previous"] for f in fits)
+    return [f"- **Distance to the paper** over the 16 printed numbers of Tables 7 and 8: L = Σ "
+            f"(ln ours − ln paper)² = **{ours:.3f}** with the calibrated defaults"
+            + (f" ({prev:.2f} with the previous defaults, `paper_config(..., "
+               "defaults=\"previous\")`)." if prev is not None else ".")]
+
+
+def _paper_claims_md(claims: list[dict]) -> list[str]:
+    lines = ["| claim | under the calibrated defaults | numbers |", "|---|---|---|"]
+    lines += [f"| {c['claim']} | **{c['status']}** | {c['numbers']} |" for c in claims]
+    return lines
+
+
+def _log_distance(a: dict, b: dict) -> dict:
+    """Per parameter, the largest |ln a − ln b| over its entries; and over all of them."""
+    per = {k: float(np.max(np.abs(np.log(np.asarray(a[k], float))
+                                  - np.log(np.asarray(b[k], float))))) for k in a if k in b}
+    return {"per_parameter": per, "max": max(per.values()) if per else None}
+
+
+def _calibration_md(calibrations: dict) -> list[str]:
+    """The calibrations' loss terms and sets, and how far apart two of them are."""
+    if not calibrations:
+        return []
+    lines = ["## Calibration of the unprinted settings", "",
+             "The settings the paper does not print were fitted to its 16 printed numbers by "
+             "`jaxauv calibrate` (results under `calibration/`): L = Σ (ln ours − ln paper)² "
+             "over the MSE/MAE targets, a divergence penalty (PID 2 must converge), and a "
+             "robustness term from each run's Monte Carlo batch (failure rate, CVaR of MSE), "
+             "so that the fit cannot buy the numbers with fragility.", "",
+             "| calibration | L (16 numbers) | failure term | CVaR term | total | "
+             "Monte Carlo failures per run |", "|---|---|---|---|---|---|"]
+    for name, c in calibrations.items():
+        t = c["best"]["terms"]
+        fails = ", ".join(f"{r['run']} {r.get('mc_failure_rate', 0):.0%}"
+                          for r in c["best"]["runs"])
+        lines.append(f"| {name} | {t['numbers']:.3f} | {t['failure']:.3f} | {t['cvar']:.3f} | "
+                     f"{t['total']:.3f} | {fails} |")
+    names = list(calibrations)
+    lines += ["", "| parameter | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+    first = calibrations[names[0]]["parameters"]
+    for k in first:
+        cells = [np.array2string(np.asarray(calibrations[n]["parameters"][k]), precision=4,
+                                 separator=", ") for n in names]
+        lines.append(f"| {k} | " + " | ".join(cells) + " |")
+    if len(names) >= 2:
+        d = _log_distance(calibrations[names[0]]["parameters"],
+                          calibrations[names[1]]["parameters"])
+        worst = max(d["per_parameter"], key=d["per_parameter"].get)
+        lines += ["", f"**Stability of the fit**: {names[0]} and {names[1]} (two calibrations "
+                  f"from different seeds) differ by at most a factor "
+                  f"{math.exp(d['max']):.2f} in any entry (largest in {worst}); per parameter, "
+                  "max |ln a − ln b|: "
+                  + ", ".join(f"{k} {v:.2f}" for k, v in d["per_parameter"].items()) + "."]
+    lines.append("")
+    return lines
+
+
+def _backstepping_md(evidence: dict, calibrations: dict) -> list[str]:
+    """Why the paper's backstepping rows are not matched, with the numbers."""
+    lines = ["## The backstepping rows", "",
+             "MSE/MAE² = E‖ε‖² / (E‖ε‖)² is 1 only for an error norm that never changes, and "
+             "grows with the share of a run spent converging from the initial offset.", "",
+             "| run | paper MSE / MAE (MSE/MAE²) | ours MSE / MAE (MSE/MAE²) | ‖ε(0)‖ [m] | "
+             "mean ‖ε‖, second half [m] | share of Σ‖ε‖² in the first "
+             f"{TRANSIENT:g} s | previous defaults MSE / MAE |", "|---|---|---|---|---|---|---|"]
+    for name, e in evidence.items():
+        p, o, v = e["paper"], e.get("ours"), e.get("previous")
+        ptxt = "not reported" if p is None else (f"{p['mse']:.4f} / {p['mae']:.4f} "
+                                                 f"({p['ratio']:.2f})")
+        if o is None or o["diverged"]:
+            otxt, rest = "diverged", "— | — | —"
+        else:
+            otxt = f"{o['mse']:.4f} / {o['mae']:.4f} ({o['ratio']:.2f})"
+            rest = (f"{o['initial_error']:.2f} | {o['late_mean_error']:.3f} | "
+                    f"{o['transient_share']:.0%}")
+        vtxt = "—" if v is None else (f"{_cell(v, 'mse')} / {_cell(v, 'mae')}")
+        lines.append(f"| {name} | {ptxt} | {otxt} | {rest} | {vtxt} |")
+    lines.append("")
+    for name, screened in calibrations.items():
+        lines += _screened_backstepping_md(name, screened)
+    return lines
+
+
+def screened_backstepping(candidates: dict) -> dict:
+    """Over a calibration's global candidates (``candidates.json``), per backstepping run:
+    how many converged, the smallest MSE/MAE² and the smallest (ln MSE/MSE_p)² + (ln MAE/MAE_p)²
+    against the paper's row (None where the paper prints none)."""
+    out = {}
+    runs = candidates["runs"]
+    for j, run in enumerate(runs):
+        ex, _, c = run.partition("_")
+        if c not in ("bs1", "bs2") or ex not in PAPER_TABLES:
+            continue
+        pairs = [cand["runs"][j] for cand in candidates["candidates"]]
+        ok = [(m, a) for m, a in pairs if m is not None and a is not None]
+        printed = PAPER_TABLES[ex][1].get(c)
+        out[run] = {
+            "candidates": len(pairs),
+            "converged": len(ok),
+            "min_ratio": min((m / a**2 for m, a in ok), default=None),
+            "min_fit": None if printed is None else min(
+                (math.log(m / printed[0]) ** 2 + math.log(a / printed[1]) ** 2 for m, a in ok),
+                default=None),
+        }
+    return out
+
+
+def _screened_backstepping_md(name: str, screened: dict) -> list[str]:
+    if not screened:
+        return []
+    parts = [f"{run}: {v['converged']} of {v['candidates']} converged, smallest MSE/MAE² "
+             f"{v['min_ratio']:.2f}" + ("" if v["min_fit"] is None else
+                                         f", smallest fit term {v['min_fit']:.3f}")
+             for run, v in screened.items() if v["min_ratio"] is not None]
+    return [f"Over the global candidates of calibration {name} (backstepping gains c_theta, "
+            "c_psi, k1…k5 spread over their bounds): " + "; ".join(parts) + ".", ""]
+
+
 # ----------------------------------------------------------------------------- figures
 
 FIGURE_CAPTIONS = {
@@ -256,11 +526,14 @@ def run_result(trajectory, T: float) -> dict:
             "diverged": True,
             "diverged_at_s": round(first_bad * T, 10),
             "transient_share": None,
+            "initial_error": None,
+            "late_mean_error": None,
             "last_valid_theta": _finite(last[3]),
         }
     err = np.asarray(trajectory.error, dtype=float)
     norm = np.linalg.norm(err, axis=-1)
-    early = np.asarray(trajectory.t) < TRANSIENT
+    t = np.asarray(trajectory.t)
+    early = t < TRANSIENT
     return {
         "mse": _finite(np.mean(norm**2)),
         "mae": _finite(np.mean(norm)),
@@ -268,6 +541,8 @@ def run_result(trajectory, T: float) -> dict:
         "diverged": False,
         "diverged_at_s": None,
         "transient_share": _finite(np.sum(norm[early] ** 2) / np.sum(norm**2)),
+        "initial_error": _finite(norm[0]),
+        "late_mean_error": _finite(np.mean(norm[t >= t[-1] / 2])),
     }
 
 
@@ -394,9 +669,10 @@ class Study:
     control_period: float | None = None
 
 
-def example_config(example: str, controller: str, quick: bool) -> dict:
+def example_config(example: str, controller: str, quick: bool,
+                   defaults: str = "calibrated") -> dict:
     """``paper_config`` of a paper run, with the quick horizon and window when ``quick``."""
-    config = paper_config(example, controller)
+    config = paper_config(example, controller, defaults)
     if quick:
         config["duration"] = QUICK_DURATION[example]
         config["disturbance"] = dict(config["disturbance"], window=list(QUICK_WINDOW))
@@ -427,7 +703,12 @@ def _batches(example: str, quick: bool) -> list[tuple[str, list[Member]]]:
             members.append(m)
         return members
 
+    def previous(controller: str) -> Member:
+        return Member(("previous", example, controller), f"{LABELS[controller]} (previous)",
+                      example_config(example, controller, quick, "previous"))
+
     pid = [Member(("paper", example, c), LABELS[c], cfg(c)) for c in ("pid1", "pid2")]
+    pid += [previous(c) for c in ("pid1", "pid2")]
     for sweep in KD_SWEEPS:
         for kd in KD_GRID:
             config = cfg("pid2")
@@ -447,9 +728,10 @@ def _batches(example: str, quick: bool) -> list[tuple[str, list[Member]]]:
         pid.append(m)
 
     bs = [Member(("paper", example, c), LABELS[c], cfg(c)) for c in ("bs1", "bs2")]
+    bs += [previous(c) for c in ("bs1", "bs2")]
     bs += model_sweep("bs2")
 
-    fz = [Member(("paper", example, "fuzzy"), LABELS["fuzzy"], cfg("fuzzy"))]
+    fz = [Member(("paper", example, "fuzzy"), LABELS["fuzzy"], cfg("fuzzy")), previous("fuzzy")]
     fz += model_sweep("fuzzy")
 
     batches = [
@@ -547,6 +829,7 @@ def error_table(study: Study, example: str) -> dict:
         rows[c] = {
             "label": LABELS[c],
             "ours": ours,
+            "previous": study.results.get(("previous", example, c)),
             "paper": paper,
             "ratio": None
             if paper is None
@@ -561,7 +844,27 @@ def error_table(study: Study, example: str) -> dict:
         "disturbance_window_s": study.windows[example],
         "inaccurate_model": INACCURATE_MODEL[example],
         "rows": rows,
+        "fit_L": {which: printed_fit(rows, which) for which in ("ours", "previous")},
     }
+
+
+# A diverged run's term in ``printed_fit``, per printed number (issue 16's convention).
+DIVERGED_TERM = 5.0
+
+
+def printed_fit(rows: dict, which: str = "ours") -> float | None:
+    """L = Σ (ln ours − ln paper)² over the printed MSE and MAE of ``rows`` (``error_table``'s);
+    a diverged run's terms count ``DIVERGED_TERM`` each; None if ``which`` was not run."""
+    total = 0.0
+    for row in rows.values():
+        ours, paper = row[which], row["paper"]
+        if paper is None:
+            continue
+        if ours is None:
+            return None
+        for k in ("mse", "mae"):
+            total += DIVERGED_TERM if ours["diverged"] else math.log(ours[k] / paper[k]) ** 2
+    return total
 
 
 def _better(a: dict, b: dict) -> bool:
@@ -749,6 +1052,7 @@ def build_tables(study: Study, total_time: float | None = None) -> dict:
         "claims": ordering_claims(study, extras),
         "fluctuation": fluctuation,
         "qualitative_claims": qualitative_claims(fluctuation),
+        "backstepping": backstepping_evidence(study),
         "pid2": {"default_runs": pid2_runs, **extras},
         "sensitivity": sensitivity(study),
         "figures": list(FIGURE_FILES),
@@ -1191,21 +1495,32 @@ def _table5_md(t5: dict) -> list[str]:
 
 
 def _error_table_md(table: dict, number: int) -> list[str]:
+    """The table's rows: previous defaults, ours (calibrated defaults), paper, ratio."""
     lines = [
-        "| controller | MSE ours [m²] | MSE paper | ratio ours/paper | MAE ours [m] | "
-        "MAE paper | ratio ours/paper |",
-        "|---|---|---|---|---|---|---|",
+        "| controller | MSE previous [m²] | MSE ours [m²] | MSE paper | ratio ours/paper | "
+        "MAE previous [m] | MAE ours [m] | MAE paper | ratio ours/paper |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for row in table["rows"].values():
-        ours, paper, ratio = row["ours"], row["paper"], row["ratio"]
+        ours, paper, ratio, prev = row["ours"], row["paper"], row["ratio"], row.get("previous")
         pm = "not reported" if paper is None else _f(paper["mse"])
         pa = "not reported" if paper is None else _f(paper["mae"])
         rm = "—" if ratio is None else _pct(ratio["mse"])
         ra = "—" if ratio is None else _pct(ratio["mae"])
+        vm = "—" if prev is None else _cell(prev, "mse")
+        va = "—" if prev is None else _cell(prev, "mae")
         lines.append(
-            f"| {row['label']} | {_cell(ours, 'mse')} | {pm} | {rm} | {_cell(ours, 'mae')} | "
-            f"{pa} | {ra} |"
+            f"| {row['label']} | {vm} | {_cell(ours, 'mse')} | {pm} | {rm} | {va} | "
+            f"{_cell(ours, 'mae')} | {pa} | {ra} |"
         )
+    fit = table.get("fit_L", {})
+    if fit.get("ours") is not None:
+        prev = fit.get("previous")
+        n = 2 * sum(r["paper"] is not None for r in table["rows"].values())
+        lines += ["", f"Distance to the paper's {n} printed numbers, L = Σ (ln ours − ln paper)² "
+                  f"(a diverged run's terms count {DIVERGED_TERM:g} each): **{fit['ours']:.3f}** "
+                  "with the calibrated defaults"
+                  + (f", {prev:.3f} with the previous ones." if prev is not None else ".")]
     return lines
 
 
@@ -1310,6 +1625,7 @@ def write_report(tables: dict, out: pathlib.Path) -> pathlib.Path:
                 "our MAE "
                 f"{min(ra):.2f}–{max(ra):.2f} ×."
             )
+    L += _fit_summary(t7, t8)
     for ex in EXAMPLES:
         r = p2["default_runs"][ex]
         if r["diverged"]:
@@ -1421,6 +1737,14 @@ def write_report(tables: dict, out: pathlib.Path) -> pathlib.Path:
         ]
         L += _error_table_md(table, number)
         L.append("")
+
+    # ---------------------------------------------------------------- claims, calibration
+    L += ["## Every claim of the paper", ""]
+    L += _paper_claims_md(paper_claims(tables, robustness_results(out)))
+    L.append("")
+    calibrations, screened = calibration_results(out)
+    L += _calibration_md(calibrations)
+    L += _backstepping_md(tables["backstepping"], screened)
 
     # ---------------------------------------------------------------- steady state
     m, sd, paper = ss["mean"], ss["std"], ss["paper"]

@@ -111,20 +111,29 @@ def test_quick_run_table5_matches_the_paper(quick_run):
 
 
 def test_quick_run_reports_divergence_as_divergence(quick_run):
-    """PID 2 diverges at ~11 s with SPEC's defaults (inside the 40 s quick horizon): it must be
-    reported as diverged with its time, never as a number."""
+    """PID 2 with the previous defaults (SPEC §8's gains) diverges at ~11 s, inside the 40 s
+    quick horizon: it must be reported as diverged with its time, never as a number."""
     _, out, _ = quick_run
     tables = json.loads((out / "tables.json").read_text(encoding="utf-8"))
     for table in ("table7", "table8"):
-        pid2 = tables[table]["rows"]["pid2"]["ours"]
+        pid2 = tables[table]["rows"]["pid2"]["previous"]
         assert pid2["diverged"] is True
         assert pid2["mse"] is None and pid2["mae"] is None
         assert 5.0 < pid2["diverged_at_s"] < 20.0
-        assert tables[table]["rows"]["pid2"]["ratio"] == {"mse": None, "mae": None}
-    claims = {(c["example"], c["other"]): c["ours"] for c in tables["claims"]}
-    assert claims[("tanh", "pid2")] == "not testable"
+        assert tables[table]["fit_L"]["previous"] >= 2 * reproduce.DIVERGED_TERM
     report = (out / "REPORT.md").read_text(encoding="utf-8")
     assert "**diverged** at t = " in report
+
+
+def test_quick_run_lists_every_claim(quick_run):
+    """Each claim of the paper is a row of REPORT.md with its status and numbers."""
+    _, out, _ = quick_run
+    report = (out / "REPORT.md").read_text(encoding="utf-8")
+    section = report.split("## Every claim of the paper")[1].split("\n## ")[0]
+    rows = [line for line in section.splitlines() if line.startswith("| ") and "---" not in line]
+    assert len(rows) >= 1 + 2 + 5 + 3 + 2  # header, PID 2 converges x2, orderings, smoother, sweeps
+    statuses = {"**holds**", "**does not hold**", "**not testable**"}
+    assert all(any(s in row for s in statuses) for row in rows[1:])
 
 
 @pytest.mark.skipif(not (COMMITTED / "tables.json").is_file(), reason="no committed full run")
