@@ -5,7 +5,7 @@ The loss of a parameter set θ (``loss_terms``) is
     L(θ)  = Σ_runs Σ_{metric with a target} (ln ours − ln target)²        (the fit)
             + P · [run diverged], per target term and per ``converges`` target
     R(θ)  = w_f · Σ_runs failure rate of the run's Monte Carlo batch
-            + w_c · Σ_runs max(0, ln(CVaR_α(MSE of the batch) / MSE target))²
+            + w_c · Σ_runs max(0, ln(CVaR_α(MSE of the batch) / MSE of the nominal run))²
     total = L + R
 
 so that the fit cannot buy the printed numbers with fragility: every run is also simulated on
@@ -56,7 +56,7 @@ from optimize.targets import with_values
 
 CHECKPOINT_FILE = "checkpoint.npz"
 LOG_FILE = "log.csv"
-LOG_FIELDS = ("stage", "step", "T", "total", "fit", "failure", "cvar", "grad_norm",
+LOG_FIELDS = ("stage", "step", "T", "total", "fit", "numbers", "failure", "cvar", "grad_norm",
               "elapsed_s")
 BACKSTEPPING_LEAVES = ("c_theta", "c_psi", "k")
 # u is kept this far inside (0, 1) so that logit(u) is finite.
@@ -298,8 +298,9 @@ def _cvar(mse, bad, fraction: float):
 
 
 def run_terms(settings: RunLoss, mse, mae, bad) -> dict:
-    """(fit, failure, cvar) of one run from its members' metrics (B,): member 0 is the
-    nominal run, members 1 … M (if any) its Monte Carlo batch."""
+    """(fit, failure, cvar, numbers) of one run from its members' metrics (B,): member 0 is
+    the nominal run, members 1 … M (if any) its Monte Carlo batch. ``numbers`` is the fit
+    of the MSE/MAE targets alone (the fit less the ``converges`` term)."""
     mse, mae = jnp.asarray(mse), jnp.asarray(mae)
     bad = jnp.asarray(bad) | ~jnp.isfinite(mse) | ~jnp.isfinite(mae)
     p = settings.divergence_penalty
@@ -307,28 +308,31 @@ def run_terms(settings: RunLoss, mse, mae, bad) -> dict:
     for ours, target in ((mse[0], settings.mse), (mae[0], settings.mae)):
         if target is not None:
             fit = fit + jnp.where(bad[0], p, (_safe_log(ours, bad[0]) - math.log(target)) ** 2)
+    numbers = fit
     if settings.converges:
         fit = fit + jnp.where(bad[0], p, 0.0)
     failure = cvar_term = jnp.zeros(())
     if mse.shape[0] > 1:
         mc_mse, mc_bad = mse[1:], bad[1:]
         failure = settings.failure_weight * jnp.mean(mc_bad)
-        reference = (jnp.log(settings.mse) if settings.mse is not None
-                     else jax.lax.stop_gradient(_safe_log(mse[0], bad[0])))
+        # Relative to the nominal run's own MSE: the term measures how much worse the batch's
+        # tail is than the run the targets fit, not a second distance to the target.
+        reference = _safe_log(mse[0], bad[0])
         cvar = _cvar(mc_mse, mc_bad, settings.cvar_fraction)
         excess = jnp.maximum(0.0, _safe_log(cvar, cvar <= 0) - reference)
         cvar_term = settings.cvar_weight * excess**2
-    return {"fit": fit, "failure": failure, "cvar": cvar_term}
+    return {"fit": fit, "failure": failure, "cvar": cvar_term, "numbers": numbers}
 
 
 def loss_terms(problem: Problem, metrics: list) -> dict:
     """The loss's parts of one candidate (floats) from its per-run (mse, mae, bad) (B,):
-    ``fit`` (L), ``failure``, ``cvar``, ``total`` and per run ``fit_<name>``."""
-    out = {"fit": 0.0, "failure": 0.0, "cvar": 0.0}
+    ``fit``, ``failure``, ``cvar``, ``total``, ``numbers`` (L over the MSE/MAE targets) and
+    per run ``fit_<name>``."""
+    out = {"fit": 0.0, "failure": 0.0, "cvar": 0.0, "numbers": 0.0}
     for run, settings, m in zip(problem.spec.runs, problem.losses, metrics, strict=True):
         terms = {k: float(v) for k, v in run_terms(settings, *m).items()}
         out[f"fit_{run.name}"] = terms["fit"]
-        for k in ("fit", "failure", "cvar"):
+        for k in ("fit", "failure", "cvar", "numbers"):
             out[k] += terms[k]
     out["total"] = out["fit"] + out["failure"] + out["cvar"]
     return out
@@ -343,9 +347,18 @@ def candidate_losses(problem: Problem, metrics: list, n: int) -> list[dict]:
 # The gradient
 
 
+def _finite(x) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
 def _logit(u):
     u = np.clip(u, U_MARGIN, 1.0 - U_MARGIN)
     return np.log(u) - np.log1p(-u)
+
+
+def _run_total(terms: dict):
+    return terms["fit"] + terms["failure"] + terms["cvar"]
 
 
 @functools.partial(jax.jit, static_argnums=(2, 3))
@@ -368,7 +381,7 @@ def _run_value_and_grad(leaves, batch, settings: RunLoss, checkpoint: bool = Tru
     (mse, mae), bad, pulls = jax.vmap(member)(batch)
     terms = run_terms(settings, mse, mae, bad)
     ct_mse, ct_mae = jax.grad(
-        lambda a, b: sum(run_terms(settings, a, b, bad).values()), argnums=(0, 1)
+        lambda a, b: _run_total(run_terms(settings, a, b, bad)), argnums=(0, 1)
     )(mse, mae)
 
     def pull_back(pull, a, b):
@@ -409,7 +422,8 @@ def loss_and_grad(problem: Problem, z: np.ndarray, t: int) -> tuple[dict, np.nda
 @dataclasses.dataclass
 class CalibrationResult:
     """``best_unit`` (d,) and its T (``best_period``), its loss terms ``best``, the ``start``
-    point's terms, every global candidate's terms (``candidates``) and the log rows."""
+    point's terms, every screened global candidate (``candidates``: T, fit, unit vector and
+    per run [MSE, MAE], None where it diverged) and the log rows."""
 
     problem: Problem
     start_unit: np.ndarray
@@ -520,7 +534,8 @@ def calibrate(
     report = Progress() if progress is True else (progress or None)
     optimizer = optax.adam(gd["learning_rate"])
 
-    state = {"screen": [[None] * len(units) for _ in range(n_t)], "robust": {}, "step": 0,
+    state = {"screen": [[None] * len(units) for _ in range(n_t)],
+             "screen_runs": [[None] * len(units) for _ in range(n_t)], "robust": {}, "step": 0,
              "z": None, "opt_state": None, "best_z": None, "best_total": math.inf,
              "best_t": 0, "log": [], "elapsed": 0.0, "global_done": False, "checkpoints": 0}
     out_dir = pathlib.Path(out) if out is not None else None
@@ -575,6 +590,9 @@ def calibrate(
                 losses = candidate_losses(problem, metrics, len(chunk))
                 for i, terms in enumerate(losses):
                     state["screen"][t][lo + i] = terms["fit"]
+                    state["screen_runs"][t][lo + i] = [
+                        [_finite(m[0][i, 0]), _finite(m[1][i, 0])] for m in metrics
+                    ]
                 done = sum(x is not None for row in state["screen"] for x in row)
                 best = min(x for row in state["screen"] for x in row if x is not None)
                 say(f"calibrate global: T = {problem.periods[t]:g} s, {done}/{n_t * len(units)}"
@@ -607,8 +625,8 @@ def calibrate(
             say(f"calibrate global: best total {best_terms['total']:.4g} (fit L = "
                 f"{best_terms['fit']:.4g}) at T = {problem.periods[t_best]:g} s", done=True)
             state["log"].append({"stage": "global", "step": 0, "T": problem.periods[t_best],
-                                 **{k: best_terms[k] for k in ("total", "fit", "failure",
-                                                               "cvar")},
+                                 **{k: best_terms[k] for k in ("total", "fit", "numbers",
+                                                               "failure", "cvar")},
                                  "elapsed_s": time.perf_counter() - started})
             state["z"] = _logit(units[i_best])
             state["best_z"] = state["z"].copy()
@@ -630,7 +648,7 @@ def calibrate(
             state["z"] = np.asarray(optax.apply_updates(jnp.asarray(state["z"]), updates))
             state["step"] += 1
             row = {"stage": "gradient", "step": state["step"], "T": problem.periods[t],
-                   **{k: terms[k] for k in ("total", "fit", "failure", "cvar")},
+                   **{k: terms[k] for k in ("total", "fit", "numbers", "failure", "cvar")},
                    "grad_norm": float(np.linalg.norm(grad)),
                    "elapsed_s": time.perf_counter() - started}
             state["log"].append(row)
@@ -653,8 +671,9 @@ def calibrate(
     start_terms = state["robust"].get("0:0")
     best_unit = (np.asarray(jax.nn.sigmoid(jnp.asarray(state["best_z"])))
                  if state["best_z"] is not None else units[0])
-    candidates = [{"T": problem.periods[t], "fit": x} for t in range(n_t)
-                  for x in state["screen"][t] if x is not None]
+    candidates = [{"T": problem.periods[t], "fit": x, "unit": units[i].tolist(),
+                   "runs": state["screen_runs"][t][i]}
+                  for t in range(n_t) for i, x in enumerate(state["screen"][t]) if x is not None]
     return CalibrationResult(problem, units[0], start_terms, best_unit,
                              problem.periods[state["best_t"]], state.get("best_terms"),
                              candidates, state["log"])

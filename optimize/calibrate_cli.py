@@ -10,6 +10,7 @@ Plugged into the ``jaxauv`` command line through the ``jaxauv.commands`` entry p
   and after;
 - ``scenarios/<run>.toml``: each run's scenario file with the calibrated values (loadable by
   ``jaxauv simulate``);
+- ``candidates.json``: every global candidate's unit vector, fit and per run [MSE, MAE];
 - ``log.csv`` and ``checkpoint.npz`` (``--resume`` continues from it);
 - ``fit.png`` (per run, ln(ours / target) of MSE and MAE before and after) and ``loss.png``
   (the global candidates' fit, sorted, and the gradient stage's loss per step).
@@ -113,6 +114,10 @@ def write_results(out: pathlib.Path, result, args) -> dict:
     }
     write_atomic(out / "calibrated.json",
                  (json.dumps(_json_safe(summary), indent=2) + "\n").encode("utf-8"))
+    screened = {"runs": [r.name for r in problem.spec.runs],
+                "parameters": [p.name for p in problem.layout.parameters],
+                "candidates": result.candidates}
+    write_atomic(out / "candidates.json", json.dumps(_json_safe(screened)).encode("utf-8"))
     scenarios = out / "scenarios"
     scenarios.mkdir(exist_ok=True)
     periods = problem.spec.control_periods
