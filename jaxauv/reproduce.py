@@ -931,7 +931,7 @@ def ordering_claims(study: Study, extras: dict) -> list[dict]:
             claim["ours"] = "not testable"
             claim["note"] = (
                 f"{LABELS[other]} diverges at t = {ours_o['diverged_at_s']:.2f} s with "
-                "SPEC's default gains, so no MSE/MAE exists to compare"
+                "the default gains, so no MSE/MAE exists to compare"
             )
             alt = extras.get("common_kd", {}).get(example)
             if other == "pid2" and alt is not None and not alt["result"]["diverged"]:
@@ -1630,7 +1630,7 @@ def write_report(tables: dict, out: pathlib.Path) -> pathlib.Path:
         r = p2["default_runs"][ex]
         if r["diverged"]:
             L.append(
-                f"- **PID 2 diverges** in the {ex} example with SPEC's default gains (θ reaches "
+                f"- **PID 2 diverges** in the {ex} example with the default gains (θ reaches "
                 "the "
                 f"1.5 rad limit at t = {r['diverged_at_s']:.2f} s); the paper reports it "
                 "converging "
@@ -1853,7 +1853,9 @@ def write_report(tables: dict, out: pathlib.Path) -> pathlib.Path:
     L.append("")
 
     # ---------------------------------------------------------------- PID 2
-    L += ["## PID 2 diverges with SPEC's default gains", ""]
+    any_diverged = any(p2["default_runs"][ex]["diverged"] for ex in EXAMPLES)
+    L += ["## PID 2 diverges with SPEC's default gains" if any_diverged else
+          "## PID 2: converging with the calibrated gains, diverging with the previous ones", ""]
     for ex in EXAMPLES:
         r = p2["default_runs"][ex]
         s4 = p2["substeps_check"][ex]
@@ -1902,16 +1904,16 @@ def write_report(tables: dict, out: pathlib.Path) -> pathlib.Path:
         "(m33 − m11) u w, are cancelled only in part. The fuzzy PID's scheduled gains (kp ≈ 1 + "
         "Δkp, "
         "Δkp ∈ [0, 3]; kd ≈ 1 + Δkd, Δkd ∈ [−1, 4]) are larger and keep the same loop stable. "
-        "The paper "
-        "prints no gains, so this is a consequence of SPEC's [choice] defaults (kp0 = kd0 = 1), "
-        "not "
-        "evidence about the paper's own PID 2; but with them, the claims that involve PID 2 "
-        "cannot be "
-        "tested as printed.",
+        + ("The paper prints no gains, so this is a consequence of SPEC's [choice] defaults "
+           "(kp0 = kd0 = 1), not evidence about the paper's own PID 2; but with them, the claims "
+           "that involve PID 2 cannot be tested as printed." if any_diverged else
+           "This is why PID 2 diverged in both examples with the previous defaults (SPEC §8's "
+           "[choice] kp0 = kd0 = 1, the tables' previous column); the calibrated gains are "
+           "larger in pitch and yaw and keep the loop stable."),
         "",
         "**Extra (clearly not the paper's setting, and not replacing the numbers above):** PID 2 "
         "with "
-        "larger derivative gains, all else at SPEC's defaults. MSE [m²] / MAE [m]:",
+        "larger derivative gains, all else at the defaults. MSE [m²] / MAE [m]:",
         "",
     ]
     L += _sweep_md("kd0", p2["kd_grid"], [

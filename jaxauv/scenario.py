@@ -84,13 +84,16 @@ DEFAULTS: dict[str, Any] = {
     "controller": {
         "kind": "fuzzy_pid",
         "model": "case1",
-        "kp0": [0.5, 1.0, 1.0],
-        "ki0": [0.005, 0.002, 0.002],
-        "kd0": [0.1, 1.0, 1.0],
+        # Initial gains and backstepping gains: calibrated to the paper's printed numbers
+        # (experiments/calibration/paper.toml, issue 16); SPEC §8's choices before it are
+        # PREVIOUS_CONTROLLER.
+        "kp0": [0.666, 0.8758, 3.844],
+        "ki0": [0.00337, 0.004845, 0.0004327],
+        "kd0": [0.1584, 4.644, 2.038],
         "input_scale": [[1.0, 1.0], [1.0, 1.0], [1.0, 1.0]],
         "output_scale": [[0.05, 0.05, 0.05], [1.0, 1.0, 1.0], [1.0, 1.0, 1.0]],
         "backstepping": {
-            "c_theta": 0.6, "c_psi": 0.6, "k": [1000.0, 4000.0, 4000.0, 4000.0, 4000.0]
+            "c_theta": 0.6204, "c_psi": 0.855, "k": [2327.0, 2126.0, 1856.0, 9543.0, 1696.0]
         },
     },
     "fuzzy": {

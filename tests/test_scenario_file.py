@@ -69,6 +69,11 @@ def test_previous_file_holds_the_previous_defaults(example, controller):
     expected = validate(paper_config(example, controller, defaults="previous"))
     assert loaded.pop("description").startswith("Previous defaults. Example ")
     expected.pop("description")
+    # The files write the gains their controller uses; the others come from DEFAULTS.
+    unused = ("kp0", "ki0", "kd0") if controller.startswith("bs") else ("backstepping",)
+    for config in (loaded, expected):
+        for key in unused:
+            config["controller"].pop(key)
     assert loaded == expected
 
 
