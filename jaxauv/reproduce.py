@@ -12,6 +12,10 @@ Backstepping 2, Fuzzy PID) and writes into ``DIR``:
   sweep of the controller's model error from 0.4 to 1.6 of nominal);
 - one PNG per figure, named after the paper's (``fig07_tanh_path3d.png``; see
   :data:`FIGURE_FILES`), plus ``sensitivity_*.png`` and ``extra_*.png``.
+- ``manifest.json``, written last: the run, its settings and every file above with its size
+  and SHA-256. The files are committed as one set (:mod:`jaxauv.outputs`): a run killed or
+  failed before the commit leaves ``DIR`` as the earlier run left it; files and folders of
+  ``DIR`` that no run of ``reproduce`` wrote are left alone.
 
 Everything is computed: nothing is copied from the paper except the printed numbers it is
 compared with (:data:`PAPER_TABLE5`, :data:`PAPER_TABLE7`, :data:`PAPER_TABLE8`,
@@ -45,7 +49,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxauv import fuzzy, plots
+from jaxauv import fuzzy, outputs, plots
 from jaxauv.closed_loop import simulate, simulate_batch
 from jaxauv.params import CASE_FACTORS, PARAM_NAMES, nominal
 from jaxauv.progress import CompileTimer, Progress, clock
@@ -1083,9 +1087,12 @@ def _figure(width: float, height: float):
     return fig
 
 
-def _save(fig, path: pathlib.Path) -> None:
-    fig.savefig(path, dpi=FIGURE_DPI, format="png")
-    fig.clear()
+def _save(fig, out: outputs.RunOutputs | pathlib.Path, name: str) -> pathlib.Path:
+    """Figure ``name`` as PNG, atomically: staged in the run ``out``, or into the folder
+    ``out``."""
+    if isinstance(out, outputs.RunOutputs):
+        return out.save_figure(fig, name, FIGURE_DPI)
+    return outputs.save_figure(fig, pathlib.Path(out) / name, FIGURE_DPI)
 
 
 VARIABLE_NAMES = ("e", "ec", "Δkp", "Δki", "Δkd")
@@ -1371,10 +1378,10 @@ def kd_sweep_figure(tables: dict):
     return fig
 
 
-def write_figures(study: Study, tables: dict, out: pathlib.Path, log=_log,
+def write_figures(study: Study, tables: dict, out: outputs.RunOutputs | pathlib.Path, log=_log,
                   stream=None) -> list[pathlib.Path]:
-    """Every file of :data:`FIGURE_FILES` into ``out``, with a progress line on ``stream``
-    (default stderr)."""
+    """Every file of :data:`FIGURE_FILES` into ``out`` (a run's staged set, or a folder), with a
+    progress line on ``stream`` (default stderr)."""
     makers: dict[str, Callable[[], Any]] = {}
     for name in FUZZY_VARIANTS:
         makers[_fig05(name)] = lambda name=name: membership_figure(name)
@@ -1428,9 +1435,7 @@ def write_figures(study: Study, tables: dict, out: pathlib.Path, log=_log,
     bar.update(0)
     paths = []
     for i, fname in enumerate(FIGURE_FILES, start=1):
-        path = out / fname
-        _save(makers[fname](), path)
-        paths.append(path)
+        paths.append(_save(makers[fname](), out, fname))
         bar.update(i, fname)
     log(f"reproduce: {len(FIGURE_FILES)} figures in {time.perf_counter() - start:.1f} s")
     return paths
@@ -2072,29 +2077,86 @@ def write_report(tables: dict, out: pathlib.Path) -> pathlib.Path:
 # ----------------------------------------------------------------------------- command
 
 
-def reproduce(out: pathlib.Path, quick: bool = False, log=_log) -> dict:
-    """Run the study and write figures, ``tables.json`` and ``REPORT.md`` into ``out``."""
-    start = time.perf_counter()
-    study = run_study(quick, log)
-    tables = build_tables(study)
-    write_figures(study, tables, out, log)
+def run_files() -> tuple[str, ...]:
+    """The files of one run of ``jaxauv reproduce``, as its manifest names them."""
+    return ("REPORT.md", "tables.json", *FIGURE_FILES)
+
+
+def _stage_report(run: outputs.RunOutputs, tables: dict, out: pathlib.Path) -> pathlib.Path:
+    """``REPORT.md`` of ``tables``, staged in ``run``.
+
+    ``write_report`` reads the studies committed beside the report (``out/robustness/``,
+    ``out/calibration/``) from the folder it writes into, so every entry of ``out`` that is not
+    a file of the run (nor hidden) is linked into the staging folder while it runs; the links
+    are removed before the commit (a killed run's staging folder, links and all, is deleted by
+    the next start)."""
+    staging = run.path("REPORT.md").parent
+    own = set(run_files()) | {outputs.MANIFEST}
+    links = []
+    try:
+        for entry in sorted(out.iterdir()):
+            if entry.name.startswith(".") or entry.name in own:
+                continue
+            link = staging / entry.name
+            link.symlink_to(entry.resolve(), target_is_directory=entry.is_dir())
+            links.append(link)
+        return write_report(tables, staging)
+    finally:
+        for link in links:
+            link.unlink(missing_ok=True)
+
+
+def save_outputs(run: outputs.RunOutputs, study: Study, tables: dict, out: pathlib.Path,
+                 start: float, log=_log) -> dict:
+    """Stage the figures, ``tables.json`` and ``REPORT.md`` in ``run`` and commit them into
+    ``out`` as one set; returns the manifest. ``start`` is the command's ``perf_counter`` at
+    its start (for ``tables["meta"]["total_time_s"]``).
+
+    Raises:
+        OSError: a file could not be written; ``out`` keeps its earlier run.
+    """
+    write_figures(study, tables, run, log)
     tables["meta"]["total_time_s"] = time.perf_counter() - start
     check_finite(tables)
-    (out / "tables.json").write_text(json.dumps(tables, indent=1) + "\n", encoding="utf-8")
-    write_report(tables, out)
+    run.write_text("tables.json", json.dumps(tables, indent=1) + "\n")
+    _stage_report(run, tables, out)
+    return run.commit()
+
+
+def reproduce(out: pathlib.Path, quick: bool = False, log=_log) -> dict:
+    """Run the study and write figures, ``tables.json`` and ``REPORT.md`` into ``out``, as one
+    committed set (``jaxauv.outputs.RunOutputs``: a manifest naming the run, its settings and
+    its files is moved in last; a run killed or failed before that leaves ``out`` as it was).
+    Files and folders of ``out`` that no run of ``reproduce`` wrote (the robustness, tuning and
+    calibration studies beside the report) are left alone.
+
+    Raises:
+        jaxauv.cli.CommandError: ``out`` cannot be written, holds another command's run, or is
+            being written by another run (checked before the study runs).
+        jaxauv.cli.OutputFailure: a file could not be written; ``out`` keeps its earlier run.
+    """
+    from jaxauv.cli import output_failure, start_outputs
+
+    start = time.perf_counter()
+    out = pathlib.Path(out)
+    with start_outputs(out, COMMAND, {"quick": bool(quick)}) as run:
+        study = run_study(quick, log)
+        tables = build_tables(study)
+        try:
+            save_outputs(run, study, tables, out, start, log)
+        except OSError as err:
+            raise output_failure(err, out) from None
     return tables
 
 
 def run_command(args: argparse.Namespace) -> int:
     """``jaxauv reproduce``: 0 on success; a bad output directory is a one-line error."""
-    from jaxauv.cli import prepare_output_dir
-
-    out = prepare_output_dir(args.out)
+    out = pathlib.Path(args.out)
     tables = reproduce(out, quick=args.quick)
     total = tables["meta"]["total_time_s"]
     _log(
-        f"reproduce: total {total:.1f} s; wrote REPORT.md, tables.json and "
-        f"{len(FIGURE_FILES)} figures to {out}"
+        f"reproduce: total {total:.1f} s; wrote REPORT.md, tables.json, "
+        f"{len(FIGURE_FILES)} figures and {outputs.MANIFEST} to {out}"
     )
     return 0
 

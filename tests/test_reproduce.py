@@ -9,15 +9,21 @@ ellipse steady state of the full 200 s run.
 
 from __future__ import annotations
 
+import errno
+import hashlib
 import json
 import math
+import os
 import pathlib
 import re
+import signal
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 
-from jaxauv import cli, reproduce
+from jaxauv import cli, outputs, reproduce
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[1]
 COMMITTED = REPO_ROOT / "experiments" / "results"
@@ -172,3 +178,182 @@ def test_committed_tables_match_a_fresh_computation():
     assert round(mean["U"], 1) == 2.0
     assert mean["tau_r"] == pytest.approx(-1007.0, rel=5e-3)
     assert mean["u"] < mean["U"]
+
+
+@pytest.mark.slow  # the whole quick study, once for these tests
+def test_quick_run_commits_a_manifest_of_every_file(quick_run):
+    status, out, stderr = quick_run
+    assert status == 0, stderr
+    manifest = outputs.read_manifest(out)
+    assert manifest["command"] == "reproduce" and manifest["settings"] == {"quick": True}
+    assert set(manifest["files"]) == set(reproduce.run_files())
+    for name, entry in manifest["files"].items():
+        assert _digest(out / name) == entry["sha256"], name
+    assert not [p.name for p in out.iterdir() if p.name.startswith(".") and p.name != outputs.LOCK]
+
+
+# ----------------------------------------------------------------------------- one committed set
+# The writing code of ``reproduce`` with the study, the tables and the report's text replaced by
+# tiny stand-ins (two small figures), so that each case runs in well under a second.
+
+TINY_FIGURES = ("fig_a.png", "fig_b.png")
+_KILL = "JAXAUV_TEST_KILL_REPRODUCE_AT"  # the stage at which the child SIGKILLs itself
+
+
+def _digest(path: pathlib.Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def install_tiny_study(set_attr, label: str = "run") -> None:
+    """Replace the study, the tables, the figures' content and the report's text with tiny
+    stand-ins that go through reproduce's own writing code; ``set_attr`` is
+    ``monkeypatch.setattr`` (or ``setattr`` in a child process)."""
+
+    def fake_figures(study, tables, out, log=None, stream=None):
+        for i, name in enumerate(reproduce.FIGURE_FILES):
+            fig = reproduce._figure(1.0, 1.0)
+            fig.suptitle(f"{label} {i}")
+            reproduce._save(fig, out, name)
+            if os.environ.get(_KILL) == "figure":
+                os.kill(os.getpid(), signal.SIGKILL)
+
+    def fake_report(tables, out):
+        # As write_report does: the studies beside the report are read from the folder it
+        # writes into, and REPORT.md is written there.
+        seen = sorted(reproduce.robustness_results(out))
+        path = out / "REPORT.md"
+        path.write_text(f"# {label}\nrobustness: {seen}\n", encoding="utf-8")
+        if os.environ.get(_KILL) == "report":
+            os.kill(os.getpid(), signal.SIGKILL)
+        if os.environ.get(_KILL) == "full-disk":
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return path
+
+    set_attr(reproduce, "FIGURE_FILES", TINY_FIGURES)
+    set_attr(reproduce, "run_study", lambda quick, log=None: None)
+    set_attr(reproduce, "build_tables", lambda study: {"meta": {"mode": "quick"}, "run": label})
+    set_attr(reproduce, "write_figures", fake_figures)
+    set_attr(reproduce, "write_report", fake_report)
+
+
+def _studies_beside(out: pathlib.Path) -> dict[str, str]:
+    """Committed files reproduce does not write, in the directory and below it."""
+    files = {
+        "benchmark.json": '{"bench": 1}\n',
+        "benchmark-previous-run.log": "log\n",
+        "robustness/tanh/summary.json": '{"n": 4}\n',
+        "robustness/tanh/metrics.png": "png",
+        "tuning/tuned.toml": "[gains]\n",
+        "calibration/c/calibrated.json": "{}\n",
+        "tables": "a file named like no output",
+    }
+    for name, text in files.items():
+        (out / name).parent.mkdir(parents=True, exist_ok=True)
+        (out / name).write_text(text)
+    return files
+
+
+def _assert_one_set(out: pathlib.Path, label: str, beside: dict[str, str]) -> dict:
+    """``out`` (recovered) holds the run ``label``'s complete set, named by its manifest, and
+    every file beside it unchanged; no staging folder, link or temporary."""
+    outputs.recover(out)
+    manifest = outputs.read_manifest(out)
+    assert manifest["command"] == "reproduce" and manifest["settings"] == {"quick": True}
+    assert set(manifest["files"]) == {"REPORT.md", "tables.json", *TINY_FIGURES}
+    for name, entry in manifest["files"].items():
+        assert _digest(out / name) == entry["sha256"], name
+    assert json.loads((out / "tables.json").read_text())["run"] == label
+    assert (out / "REPORT.md").read_text() == f"# {label}\nrobustness: ['tanh']\n"
+    for name, text in beside.items():
+        assert (out / name).read_text() == text, name
+    left = sorted(p.name for p in out.iterdir())
+    assert left == sorted(
+        {outputs.LOCK, outputs.MANIFEST, *manifest["files"], *(n.split("/")[0] for n in beside)}
+    )
+    assert not [p for p in out.rglob("*") if p.is_symlink()]
+    return manifest
+
+
+def test_reproduce_commits_one_set_and_leaves_the_studies_beside_it(tmp_path, monkeypatch):
+    out = tmp_path / "results"
+    out.mkdir()
+    beside = _studies_beside(out)
+    (out / "REPORT.md").write_text("a report of no run\n")  # replaced: it is one of the set's
+    install_tiny_study(monkeypatch.setattr, "first")
+    reproduce.reproduce(out, quick=True)
+    first = _assert_one_set(out, "first", beside)
+    assert set(first["files"]) == set(reproduce.run_files())
+    install_tiny_study(monkeypatch.setattr, "second")
+    monkeypatch.setattr(reproduce, "FIGURE_FILES", TINY_FIGURES[:1])  # one figure fewer
+    reproduce.reproduce(out, quick=True)
+    manifest = outputs.read_manifest(out)
+    assert manifest["run"] != first["run"] and set(manifest["files"]) == {
+        "REPORT.md", "tables.json", "fig_a.png"
+    }
+    assert not (out / "fig_b.png").exists()  # the earlier set's file the new set lacks
+    for name, text in beside.items():  # but nothing that no run of reproduce wrote
+        assert (out / name).read_text() == text, name
+    # A directory holding another command's run is refused before the study runs.
+    with outputs.RunOutputs(tmp_path / "sim", "simulate", {}) as run:
+        run.write_text("metrics.json", "{}")
+        run.commit()
+    with pytest.raises(cli.CommandError, match="holds the outputs of `jaxauv simulate`"):
+        reproduce.reproduce(tmp_path / "sim", quick=True)
+
+
+def test_a_failed_or_interrupted_reproduce_write_keeps_the_previous_set(tmp_path, monkeypatch):
+    out = tmp_path / "results"
+    out.mkdir()
+    beside = _studies_beside(out)
+    install_tiny_study(monkeypatch.setattr, "first")
+    reproduce.reproduce(out, quick=True)
+    first = _assert_one_set(out, "first", beside)
+
+    install_tiny_study(monkeypatch.setattr, "second")
+    monkeypatch.setenv(_KILL, "full-disk")  # the report cannot be written
+    with pytest.raises(cli.OutputFailure, match="No space left on device; .* keeps the outputs"):
+        reproduce.reproduce(out, quick=True)
+    assert _assert_one_set(out, "first", beside)["run"] == first["run"]
+
+    monkeypatch.delenv(_KILL)
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(reproduce, "write_report", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        reproduce.reproduce(out, quick=True)
+    assert _assert_one_set(out, "first", beside)["run"] == first["run"]
+
+
+_CHILD = """
+import os, sys
+sys.path.insert(0, {tests!r})
+import test_reproduce
+from jaxauv import reproduce
+test_reproduce.install_tiny_study(setattr, sys.argv[2])
+reproduce.reproduce(sys.argv[1], quick=True)
+"""
+
+
+@pytest.mark.parametrize("stage", ["figure", "report"])
+def test_kill_9_during_a_reproduce_write_keeps_the_previous_set(tmp_path, stage):
+    """A real SIGKILL while a figure is staged, or while the report is written with the studies
+    linked into the staging folder: the next start finds the earlier set whole and the studies
+    beside it untouched (the links are removed, never followed)."""
+    out = tmp_path / "results"
+    out.mkdir()
+    beside = _studies_beside(out)
+    script = tmp_path / "child.py"
+    script.write_text(_CHILD.format(tests=str(REPO_ROOT / "tests")))
+    env = dict(os.environ, PYTHONPATH=str(REPO_ROOT), JAX_PLATFORMS="cpu")
+    done = subprocess.run([sys.executable, str(script), str(out), "first"], env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    first = _assert_one_set(out, "first", beside)
+    killed = subprocess.run([sys.executable, str(script), str(out), "second"],
+                            env=env | {_KILL: stage}, capture_output=True, text=True,
+                            timeout=120)
+    assert killed.returncode == -signal.SIGKILL, killed.stderr
+    assert any(p.name.startswith(".staging-") for p in out.iterdir())  # killed mid-write
+    assert _assert_one_set(out, "first", beside)["run"] == first["run"]
