@@ -1,10 +1,11 @@
 """The research notebooks (experiments/notebooks/) run end to end with short settings.
 
 Each notebook reads its settings from environment variables (``JAXAUV_NB_*``), which the
-kernel inherits; here horizons are 2 s, batches 4, tuning 2 steps, and the gradient and
-tuning notebooks run a PID scenario, whose gradient compiles faster than the fuzzy PID's.
-The two that compile a gradient are marked ``slow``: the oldest-versions pass of the CI can
-leave them out (``-m "not slow"``). ``test_notebook.py`` runs the Monte Carlo notebook.
+kernel inherits; here horizons are 2 s, batches 4, tuning and calibration 2 steps, and the
+gradient and tuning notebooks run a PID scenario, whose gradient compiles faster than the
+fuzzy PID's (the calibration notebook's runs are PID ones). The three that compile a gradient
+are marked ``slow``: the oldest-versions pass of the CI can leave them out
+(``-m "not slow"``). ``test_notebook.py`` runs the Monte Carlo notebook.
 """
 
 from pathlib import Path
@@ -71,3 +72,15 @@ def test_tuning(monkeypatch):
     assert "best validation step" in text and "of 2:" in text
     assert 'name = "ellipse_pid1_tuned"' in text
     assert images == 1  # the loss curves
+
+
+@pytest.mark.slow
+def test_calibration(monkeypatch):
+    text, images = _run("calibration.ipynb", monkeypatch)
+    assert "tanh_pid1: 40 samples" in text and "tanh_pid2: 40 samples" in text
+    assert "kp0: tied across tanh_pid1, tanh_pid2" in text
+    assert "refused: parameters.kp9.leaf 'kp9' is not a calibratable leaf" in text
+    assert "calibrate gradient: step 2/2" in text
+    start, best = (float(text.split(f"{w}: total ")[1].split()[0]) for w in ("start", "best"))
+    assert best <= start  # the result is never worse than the start point
+    assert images == 1  # the loss of both stages
