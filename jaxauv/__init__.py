@@ -27,6 +27,11 @@ from jaxauv.disturbance import PaperDisturbance as PaperDisturbance
 from jaxauv.disturbance import SumDisturbance as SumDisturbance
 from jaxauv.edits import with_settings as with_settings
 from jaxauv.guidance import GuidanceParams as GuidanceParams
+from jaxauv.interfaces import Controller as Controller
+from jaxauv.interfaces import Disturbance as Disturbance
+from jaxauv.interfaces import Observer as Observer
+from jaxauv.interfaces import Path as Path
+from jaxauv.interfaces import PlantParameters as PlantParameters
 from jaxauv.monte_carlo import MonteCarloResult as MonteCarloResult
 from jaxauv.monte_carlo import montecarlo as montecarlo
 from jaxauv.monte_carlo import run_batch as run_batch

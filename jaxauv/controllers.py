@@ -5,6 +5,8 @@ Each controller is a PyTree with ``init() -> memory`` and
 ``gains`` are the PID gains actually applied, [channel u/θ/ψ, (kp, ki, kd)] (zeros for
 backstepping, which has none). The controller's ``model`` holds the m̃, d̃, W̃, G̃ML it
 believes in: the nominal parameters ("PID 1", "Backstepping 1") or an inaccurate case.
+The protocol and the batch-lane rules a controller must keep are
+``jaxauv.interfaces.Controller``.
 """
 
 from __future__ import annotations

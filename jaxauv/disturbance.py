@@ -7,7 +7,8 @@ A disturbance is a PyTree with two methods:
 - ``force(t, plant, held)``: (τwu, τwv, τww [N], τwq, τwr [N m]) at time ``t`` for a plant with
   parameters ``plant``, ``held`` being this sample's slice of the sequence (zero-order hold).
 
-``force`` is evaluated at every RK4 stage time.
+``force`` is evaluated at every RK4 stage time. The protocol and the batch-lane rules a
+disturbance must keep are ``jaxauv.interfaces.Disturbance``.
 """
 
 from __future__ import annotations

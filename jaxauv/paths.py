@@ -2,7 +2,8 @@
 
 A path is any PyTree with ``__call__(s) -> (3,)`` position in the NED frame. The tangent is
 never written by hand: ``point_and_tangent`` takes it from ``jax.jvp`` of the position, so a
-user-defined path needs only its position.
+user-defined path needs only its position. The protocol and the batch-lane rules a path
+must keep are ``jaxauv.interfaces.Path``.
 """
 
 from __future__ import annotations

@@ -29,6 +29,7 @@ from jaxauv.controllers import (
     PIDGains,
 )
 from jaxauv.guidance import GuidanceParams
+from jaxauv.interfaces import Controller, Disturbance, Path
 from jaxauv.params import PlantParams, model_params, nominal
 from jaxauv.paths import PATH_KINDS
 
@@ -47,11 +48,11 @@ class Scenario:
     are static.
     """
 
-    path: Any
+    path: Path
     guidance: GuidanceParams
-    controller: Any
+    controller: Controller
     plant: PlantParams
-    disturbance: Any
+    disturbance: Disturbance
     initial_state: jax.Array
     initial_s: jax.Array
     control_period: jax.Array
