@@ -196,14 +196,14 @@ def part_sharded(batches, steps, passes) -> list[dict]:
     from jax.sharding import Mesh, NamedSharding
     from jax.sharding import PartitionSpec as P
 
-    from jaxauv.closed_loop import _summarize_batch, shared_leaves
+    from jaxauv.closed_loop import shared_leaves, summarize_batch
 
     mesh = Mesh(jax.devices(), ("batch",))
 
     def prepare(scenarios):
         shared = shared_leaves(scenarios)  # on the host, before sharding
         run = jax.jit(jax.shard_map(
-            lambda s: _summarize_batch(s, False, shared), mesh=mesh,
+            lambda s: summarize_batch(s, False, shared=shared), mesh=mesh,
             in_specs=P("batch"), out_specs=P("batch"), check_vma=False,
         ))
         return run, (jax.device_put(scenarios, NamedSharding(mesh, P("batch"))),)
@@ -352,15 +352,15 @@ def part_fuzzy(n_jax, n_skfuzzy, repeats) -> list[dict]:
 def part_compile(horizons, batch) -> list[dict]:
     import jax
 
-    from jaxauv.closed_loop import _summarize_batch, shared_leaves
+    from jaxauv.closed_loop import shared_leaves, summarize_batch
 
     rows = []
     for mode in MODES:
         for steps in horizons:
             scenarios = ellipse_batch(mode, batch, steps)
             start = time.perf_counter()
-            program = jax.jit(_summarize_batch, static_argnames=("checkpoint", "shared"))
-            program.lower(scenarios, False, shared_leaves(scenarios)).compile()  # no cache
+            program = jax.jit(summarize_batch, static_argnames=("checkpoint", "shared"))
+            program.lower(scenarios, False, shared=shared_leaves(scenarios)).compile()  # no cache
             rows.append({"defuzz": mode, "steps": steps, "batch": batch,
                          "compile_seconds": time.perf_counter() - start, "load": os.getloadavg()})
             seconds = rows[-1]["compile_seconds"]

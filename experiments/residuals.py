@@ -52,11 +52,11 @@ def saved_residuals(defuzz: str) -> collections.Counter:
         controller = dataclasses.replace(c, gains=dataclasses.replace(c.gains, **gains))
         s = dataclasses.replace(scenarios, controller=controller)
         axes = cl.batch_axes(s, shared)
-        s = cl._unbatch_shared(s, axes)
-        held = jax.tree_util.tree_map(lambda h: h[1], cl._held_lanes(s, axes))
+        s = cl.unbatch_shared(s, axes)
+        held = jax.tree_util.tree_map(lambda h: h[1], cl.held_lanes(s, axes))
         s = cl.to_lanes(s, axes)
-        carry = cl._initial_carry(s, lanes)._replace(X=X)
-        new, _ = cl._sample_step(s, carry, (jnp.int32(1), held))
+        carry = cl.init(s, lanes)._replace(X=X)
+        new, _ = cl.step(s, carry, (jnp.int32(1), held))
         return jnp.sum(new.sums) + jnp.sum(new.X)
 
     g = scenarios.controller.gains

@@ -9,14 +9,21 @@ from jaxauv import _command_start  # noqa: F401, I001
 
 from jaxauv import fuzzy as fuzzy
 from jaxauv import metrics as metrics
+from jaxauv.closed_loop import LoopCarry as LoopCarry
 from jaxauv.closed_loop import RunSummary as RunSummary
+from jaxauv.closed_loop import SampleRecord as SampleRecord
 from jaxauv.closed_loop import Status as Status
 from jaxauv.closed_loop import Trajectory as Trajectory
+from jaxauv.closed_loop import init as init
+from jaxauv.closed_loop import observe as observe
 from jaxauv.closed_loop import rollout as rollout
+from jaxauv.closed_loop import sample_inputs as sample_inputs
 from jaxauv.closed_loop import simulate as simulate
 from jaxauv.closed_loop import simulate_batch as simulate_batch
+from jaxauv.closed_loop import step as step
 from jaxauv.closed_loop import summarize as summarize
 from jaxauv.closed_loop import summarize_batch as summarize_batch
+from jaxauv.closed_loop import summary_of as summary_of
 from jaxauv.controllers import BacksteppingController as BacksteppingController
 from jaxauv.controllers import FuzzyPIDController as FuzzyPIDController
 from jaxauv.controllers import PIDController as PIDController

@@ -5,12 +5,18 @@ SPEC §6: at sample k (t = kT) read the state, compute guidance, errors and the 
 the disturbance at each stage's time and ṡ from guidance at each stage's state. Sample k
 records the state at t and the τ applied from t; a run records n = D/T samples.
 
+``init(scenario) -> LoopCarry`` and ``step(scenario, carry, (k, held)) -> (carry,
+SampleRecord)`` are the public pair; ``rollout`` and ``observe`` are the one loop that scans
+them, with its options as arguments (what to record, an observer, checkpointing, gradient
+truncation every L samples); the batch entry points run the same loop with lanes.
+
 Library code is written for one realisation, with every array's own axes first, so that
 the same code runs a batch laid out with the batch as the *last* axis of every array ("lanes"):
 the batch entry points move each leaf's batch axis to the end once, outside the loop, so each
 step is elementwise over contiguous batch vectors, which XLA vectorises (a ``vmap`` puts the
 batch first and leaves the small per-realisation axes innermost). Leaves equal across the batch
-(the fuzzy system, the path, shared gains) are kept once, with a lane axis of size 1.
+(the fuzzy system, the path, shared gains) are kept once, with a lane axis of size 1. The
+rules a component must keep for this are stated in ``jaxauv.interfaces``.
 """
 
 from __future__ import annotations
@@ -84,6 +90,11 @@ class RunSummary:
 
 
 class LoopCarry(NamedTuple):
+    """The loop's state between samples (``init``, ``step``): vehicle state ``X`` (10,),
+    path parameter ``s``, the controller's ``memory``, ``diverged`` and ``first_bad`` (as
+    ``Status``) and the running ``sums`` behind ``RunSummary``. With lanes, each has a
+    trailing batch axis."""
+
     X: jax.Array
     s: jax.Array
     memory: object
@@ -93,6 +104,9 @@ class LoopCarry(NamedTuple):
 
 
 class SampleRecord(NamedTuple):
+    """What ``step`` records of sample k: time kT [s], the state and s at kT, the path-frame
+    error (3,) [m], the τ (3,) applied from kT and the controller's gains (3, 3)."""
+
     t: jax.Array
     state: jax.Array
     s: jax.Array
@@ -131,10 +145,12 @@ def rk4_hold(scenario: Scenario, tau, held, t, X, s, h, first_rate=None):
     return X_next, s_next
 
 
-def _sample_step(scenario: Scenario, carry: LoopCarry, inputs):
+def step(scenario: Scenario, carry: LoopCarry, inputs) -> tuple[LoopCarry, SampleRecord]:
     """One control sample: measure, control, integrate over [kT, (k+1)T).
 
-    ``inputs`` = (k, this sample's disturbance data).
+    ``inputs`` = (k, this sample's disturbance data): the k-th entries of
+    ``sample_inputs(scenario)``. Returns the carry after the sample and its record. The
+    public loops (``rollout``, ``observe``) scan this step; a driver of one's own can too.
     """
     k, held = inputs
     T = scenario.control_period
@@ -193,7 +209,10 @@ def _with_lanes(lanes: int | None):
     return lambda x: jnp.broadcast_to(jnp.asarray(x)[..., None], jnp.shape(x) + (lanes,))
 
 
-def _initial_carry(scenario: Scenario, lanes: int | None = None) -> LoopCarry:
+def init(scenario: Scenario, lanes: int | None = None) -> LoopCarry:
+    """The ``LoopCarry`` before sample 0: the initial state and s, the controller's
+    ``init()`` memory, no divergence, zero sums. ``lanes``: None for one realisation, else
+    the batch size of a scenario laid out with lanes (``to_lanes``)."""
     dtype = jnp.result_type(float)
     add = _with_lanes(lanes)
 
@@ -210,20 +229,36 @@ def _initial_carry(scenario: Scenario, lanes: int | None = None) -> LoopCarry:
     )
 
 
+def sample_inputs(scenario: Scenario):
+    """``(k, held)``: the sample indices (n,) int32 and the disturbance's ``sequence`` (leaves
+    with leading axis n, or None), what ``step`` is scanned over."""
+    ks = jnp.arange(scenario.n_samples, dtype=jnp.int32)
+    return ks, scenario.disturbance.sequence(scenario.n_samples, scenario.control_period)
+
+
+def _check_truncate(truncate: int | None, n: int) -> None:
+    if truncate is not None and (truncate < 1 or n % truncate):
+        raise ValueError(f"segment is {truncate!r} samples; expected a divisor of the run's "
+                         f"{n} samples")
+
+
 def _scan(scenario: Scenario, record: bool, checkpoint: bool, observer, held=None,
-          lanes: int | None = None):
+          lanes: int | None = None, truncate: int | None = None):
     """The one ``lax.scan`` over control samples behind ``rollout``, ``observe`` and the batch
     entry points.
 
     ``lanes``: None for one realisation; else ``scenario``'s leaves carry a trailing batch axis
     (size ``lanes`` or 1) and ``held`` is the disturbance sequence laid out the same way.
+    ``truncate``: cut the gradient every ``truncate`` samples (see ``rollout``).
     Returns ``(final carry, final observer state or None, per-sample records or None)``.
     """
     warn_if_float32()  # at trace time: the dtype of every run is fixed here
+    n = scenario.n_samples
+    _check_truncate(truncate, n)
 
     def body(state, inputs):
         carry, observed = state
-        carry, rec = _sample_step(scenario, carry, inputs)
+        carry, rec = step(scenario, carry, inputs)
         if observer is not None:
             observed = observer.update(observed, inputs[0], rec, carry)
         return (carry, observed), (rec if record else None)
@@ -231,14 +266,35 @@ def _scan(scenario: Scenario, record: bool, checkpoint: bool, observer, held=Non
     if checkpoint:
         # A scan body: no CSE barriers needed (JAX's advice); the same memory without them.
         body = jax.checkpoint(body, prevent_cse=False)
-    ks = jnp.arange(scenario.n_samples, dtype=jnp.int32)
     if lanes is None:
-        held = scenario.disturbance.sequence(scenario.n_samples, scenario.control_period)
+        ks, held = sample_inputs(scenario)
+    else:
+        ks = jnp.arange(n, dtype=jnp.int32)
     observed = None
     if observer is not None:
         observed = jax.tree_util.tree_map(_with_lanes(lanes), observer.init(scenario))
-    start = (_initial_carry(scenario, lanes), observed)
-    (carry, observed), records = jax.lax.scan(body, start, (ks, held))
+    start = (init(scenario, lanes), observed)
+    if truncate is None:
+        (carry, observed), records = jax.lax.scan(body, start, (ks, held))
+        return carry, observed, records
+
+    def segment(state, inputs):
+        # The vehicle state, s and the controller memory enter each segment as constants,
+        # so a sample's error is differentiated back to its segment's start only.
+        carry, observed = state
+        cut = jax.lax.stop_gradient
+        carry = carry._replace(
+            X=cut(carry.X), s=cut(carry.s), memory=jax.tree_util.tree_map(cut, carry.memory)
+        )
+        return jax.lax.scan(body, (carry, observed), inputs)
+
+    def split(x):  # (n, ...) -> (n / truncate, truncate, ...)
+        return x.reshape(n // truncate, truncate, *x.shape[1:])
+
+    (carry, observed), records = jax.lax.scan(
+        segment, start, jax.tree_util.tree_map(split, (ks, held))
+    )
+    records = jax.tree_util.tree_map(lambda x: x.reshape(n, *x.shape[2:]), records)
     return carry, observed, records
 
 
@@ -302,7 +358,7 @@ def from_lanes(tree, lanes: int):
     )
 
 
-def _held_lanes(scenarios: Scenario, axes: Scenario):
+def held_lanes(scenarios: Scenario, axes: Scenario):
     """The disturbance sequences of a batch, (n, ..., lanes), computed per member."""
     n, d, T = scenarios.n_samples, scenarios.disturbance, scenarios.control_period
     in_axes = (axes.disturbance, axes.control_period)
@@ -319,24 +375,31 @@ def scan_batch(scenarios: Scenario, axes: Scenario, *, size: int | None = None,
     leaf is shared). Returns ``(final carry, observer state or None, records or None)``, every
     array with the batch as its leading axis again."""
     size = _batch_size(scenarios, axes) if size is None else size
-    held = _held_lanes(scenarios, axes)
+    held = held_lanes(scenarios, axes)
     lanes = to_lanes(scenarios, axes)
     carry, observed, records = _scan(lanes, record, checkpoint, observer, held, size)
     return from_lanes(carry, size), from_lanes(observed, size), from_lanes(records, size)
 
 
-def rollout(scenario: Scenario, *, record: bool = True, checkpoint: bool = False):
-    """Run the closed loop: ``(final carry, per-sample records or None)``.
+def rollout(scenario: Scenario, *, record: bool = True, checkpoint: bool = False,
+            truncate: int | None = None):
+    """Run the closed loop, ``step`` scanned from ``init``: ``(final carry, per-sample
+    records or None)``.
 
     ``record=False`` keeps only the in-loop statistics (memory independent of the horizon);
     ``checkpoint=True`` rematerialises each sample in the backward pass (``jax.checkpoint``),
     trading compute for the memory of reverse-mode gradients over long horizons.
+    ``truncate=L`` cuts the gradient every L samples (truncated backpropagation through
+    time): the state, s and controller memory pass through ``lax.stop_gradient`` at the
+    start of each segment of L samples. The forward run is unchanged; L must divide
+    ``scenario.n_samples``.
     """
-    carry, _, records = _scan(scenario, record, checkpoint, None)
+    carry, _, records = _scan(scenario, record, checkpoint, None, truncate=truncate)
     return carry, records
 
 
-def observe(scenario: Scenario, observer, *, checkpoint: bool = False):
+def observe(scenario: Scenario, observer, *, checkpoint: bool = False,
+            truncate: int | None = None):
     """Run the closed loop without recording it, folding each sample into ``observer``.
 
     ``observer`` has ``init(scenario) -> state`` and ``update(state, k, record, carry) ->
@@ -344,9 +407,10 @@ def observe(scenario: Scenario, observer, *, checkpoint: bool = False):
     and the ``LoopCarry`` after the step (``carry.diverged`` included). This is how
     statistics beyond ``RunSummary`` (a settling time, a downsampled error norm) are kept in
     the loop without storing the trajectory. Returns ``(final carry, final observer state)``;
-    ``summary_of(scenario, carry)`` turns the carry into the ``RunSummary``.
+    ``summary_of(scenario, carry)`` turns the carry into the ``RunSummary``. ``checkpoint``
+    and ``truncate`` as in ``rollout``.
     """
-    carry, observed, _ = _scan(scenario, False, checkpoint, observer)
+    carry, observed, _ = _scan(scenario, False, checkpoint, observer, truncate=truncate)
     return carry, observed
 
 
@@ -388,14 +452,14 @@ Args:
 
 def _simulate_batch(scenarios: Scenario, checkpoint: bool = False, shared=None) -> Trajectory:
     size, axes = _leading_size(scenarios), batch_axes(scenarios, shared)
-    scenarios = _unbatch_shared(scenarios, axes)
+    scenarios = unbatch_shared(scenarios, axes)
     carry, _, rec = scan_batch(scenarios, axes, size=size, record=True, checkpoint=checkpoint)
     return Trajectory(rec.t, rec.state, rec.s, rec.error, rec.tau, rec.gains, _status(carry))
 
 
 def _summarize_batch(scenarios: Scenario, checkpoint: bool = False, shared=None) -> RunSummary:
     size, axes = _leading_size(scenarios), batch_axes(scenarios, shared)
-    scenarios = _unbatch_shared(scenarios, axes)
+    scenarios = unbatch_shared(scenarios, axes)
     carry, _, _ = scan_batch(scenarios, axes, size=size, checkpoint=checkpoint)
     return summary_of(scenarios, carry)
 
@@ -404,7 +468,7 @@ def _leading_size(scenarios: Scenario) -> int:
     return jnp.shape(jax.tree_util.tree_leaves(scenarios)[0])[0]
 
 
-def _unbatch_shared(scenarios: Scenario, axes: Scenario) -> Scenario:
+def unbatch_shared(scenarios: Scenario, axes: Scenario) -> Scenario:
     """Keep entry 0 of each leaf that ``axes`` marks shared."""
     return _per_leaf(lambda x, batched: x if batched else x[0], axes, scenarios)
 
@@ -425,9 +489,16 @@ def simulate_batch(scenarios: Scenario, checkpoint: bool = False) -> Trajectory:
     return _simulate_batch_jit(scenarios, checkpoint, shared_leaves(scenarios))
 
 
-def summarize_batch(scenarios: Scenario, checkpoint: bool = False) -> RunSummary:
-    """``RunSummary`` of each member of a batch, statistics only (as ``simulate_batch``)."""
-    return _summarize_batch_jit(scenarios, checkpoint, shared_leaves(scenarios))
+def summarize_batch(scenarios: Scenario, checkpoint: bool = False, *,
+                    shared: tuple[bool, ...] | None = None) -> RunSummary:
+    """``RunSummary`` of each member of a batch, statistics only (as ``simulate_batch``).
+
+    ``shared``: which leaves are equal across the batch (:func:`shared_leaves`, one bool per
+    leaf); None checks them here, on the host. Pass it to call this inside ``jit`` or
+    ``shard_map`` with the shared leaves still kept once.
+    """
+    shared = shared_leaves(scenarios) if shared is None else shared
+    return _summarize_batch_jit(scenarios, checkpoint, shared)
 
 
 summarize = jax.jit(_summarize, static_argnames="checkpoint")

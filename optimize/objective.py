@@ -24,13 +24,7 @@ import math
 import jax
 import jax.numpy as jnp
 
-from jaxauv.closed_loop import (
-    _initial_carry,
-    _sample_step,
-    observe,
-    rollout,
-    summary_of,
-)
+from jaxauv import observe, rollout, summary_of
 from jaxauv.scenario import Scenario
 from optimize.targets import combine, tuned_leaves, with_values
 
@@ -121,52 +115,24 @@ def truncated_rollout(scenario: Scenario, segment: int, checkpoint: bool = True,
                       observer=None):
     """The closed loop with the gradient cut every ``segment`` samples (truncated BPTT).
 
-    Runs the loop's own sample step (``jaxauv.closed_loop``) in ``n / segment`` segments;
-    between segments the vehicle state, path parameter and controller memory pass through
-    ``lax.stop_gradient``, so a sample's error is differentiated back to the start of its
-    segment only. The in-loop statistics are summed over the whole run as usual. This is a
-    second driver of the same step because ``rollout`` offers no hook to cut the gradient
-    between samples; ``segment`` must divide the run's sample count.
+    ``jaxauv.rollout``/``jaxauv.observe`` with ``truncate=segment``: between segments the
+    vehicle state, path parameter and controller memory pass through ``lax.stop_gradient``,
+    so a sample's error is differentiated back to the start of its segment only. The in-loop
+    statistics are summed over the whole run as usual; ``segment`` must divide the run's
+    sample count.
 
-    Returns the final ``LoopCarry`` (``jaxauv.closed_loop.summary_of`` turns it into the
-    ``RunSummary``), and with an ``observer`` (as ``jaxauv.closed_loop.observe``'s) also its
-    final state.
+    Returns the final ``LoopCarry`` (``jaxauv.summary_of`` turns it into the ``RunSummary``),
+    and with an ``observer`` (as ``jaxauv.observe``'s) also its final state.
     """
-    n = scenario.n_samples
-    if segment < 1 or n % segment:
-        raise ValueError(f"segment is {segment!r} samples; expected a divisor of the run's "
-                         f"{n} samples")
-    ks = jnp.arange(n, dtype=jnp.int32).reshape(n // segment, segment)
-    held = scenario.disturbance.sequence(n, scenario.control_period)
-    held = jax.tree_util.tree_map(lambda x: x.reshape(n // segment, segment, *x.shape[1:]), held)
-
-    def sample(state, inputs):
-        carry, observed = state
-        carry, record = _sample_step(scenario, carry, inputs)
-        if observer is not None:
-            observed = observer.update(observed, inputs[0], record, carry)
-        return (carry, observed), None
-
-    if checkpoint:  # a scan body, as in jaxauv.closed_loop._scan: no CSE barriers needed
-        sample = jax.checkpoint(sample, prevent_cse=False)
-
-    def run_segment(state, inputs):
-        carry, observed = state
-        cut = jax.lax.stop_gradient
-        carry = carry._replace(
-            X=cut(carry.X), s=cut(carry.s), memory=jax.tree_util.tree_map(cut, carry.memory)
-        )
-        state, _ = jax.lax.scan(sample, (carry, observed), inputs)
-        return state, None
-
-    start = (_initial_carry(scenario), None if observer is None else observer.init(scenario))
-    (carry, observed), _ = jax.lax.scan(run_segment, start, (ks, held))
-    return carry if observer is None else (carry, observed)
+    if observer is None:
+        carry, _ = rollout(scenario, record=False, checkpoint=checkpoint, truncate=segment)
+        return carry
+    return observe(scenario, observer, checkpoint=checkpoint, truncate=segment)
 
 
 @dataclasses.dataclass(frozen=True)
 class PitchExcursion:
-    """Observer (``jaxauv.closed_loop.observe``) of Σₖ max(0, |θₖ| − ``safe``)² [rad²]."""
+    """Observer (``jaxauv.observe``) of Σₖ max(0, |θₖ| − ``safe``)² [rad²]."""
 
     safe: float
 

@@ -270,3 +270,34 @@ def test_through_montecarlo():
         np.testing.assert_allclose(result.mse[i], alone.mse, rtol=1e-10)
         np.testing.assert_allclose(result.max_error[i], alone.max_error, rtol=1e-10)
     assert len(set(np.round(result.mse, 12))) == 4  # the realisations differ
+
+
+def test_own_driver_of_the_public_step_equals_rollout():
+    """A researcher's own loop: ``jaxauv.step`` scanned from ``jaxauv.init`` over
+    ``jaxauv.sample_inputs`` is the library's loop, and ``truncate`` leaves the forward run
+    unchanged."""
+    scenario = own_scenario(n_samples=100)
+
+    @jax.jit
+    def own_loop(scenario):
+        carry, records = jax.lax.scan(
+            lambda c, x: jaxauv.step(scenario, c, x),
+            jaxauv.init(scenario),
+            jaxauv.sample_inputs(scenario),
+        )
+        return jaxauv.summary_of(scenario, carry), records
+
+    ours, records = own_loop(scenario)
+    carry, ref_records = jax.jit(lambda s: jaxauv.rollout(s))(scenario)
+    cut, cut_records = jax.jit(lambda s: jaxauv.rollout(s, truncate=25))(scenario)
+    ref = jaxauv.summary_of(scenario, carry)
+    for name in ("mse", "mae", "max_error", "control_effort"):
+        # The same step in the same scan: equal to rounding (the programs may fuse apart).
+        np.testing.assert_allclose(getattr(ours, name), getattr(ref, name), rtol=1e-13)
+        np.testing.assert_allclose(
+            getattr(jaxauv.summary_of(scenario, cut), name), getattr(ref, name), rtol=1e-13
+        )
+    np.testing.assert_allclose(records.state, ref_records.state, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(cut_records.state, ref_records.state, rtol=1e-13, atol=1e-13)
+    with pytest.raises(ValueError, match="divisor"):
+        jaxauv.rollout(scenario, truncate=30)
