@@ -9,6 +9,8 @@ from jaxauv import _command_start  # noqa: F401, I001
 
 from jaxauv import fuzzy as fuzzy
 from jaxauv import metrics as metrics
+from jaxauv._pytree import pytree_dataclass as pytree_dataclass
+from jaxauv._pytree import static_field as static_field
 from jaxauv.closed_loop import LoopCarry as LoopCarry
 from jaxauv.closed_loop import RunSummary as RunSummary
 from jaxauv.closed_loop import SampleRecord as SampleRecord

@@ -9,11 +9,13 @@ The protocols are structural (``typing.Protocol``): nothing needs to inherit fro
 PyTrees
 -------
 Every component is a PyTree, in practice a frozen dataclass registered with
-``jax.tree_util.register_dataclass`` (``equinox.Module`` and ``flax.struct.dataclass`` work
-too). Its *traced leaves* are the numbers a batch may vary and ``jax.grad`` may differentiate
-(gains, coefficients, geometry); its *static fields* (``dataclasses.field(metadata={"static":
-True})``) are choices that fix the compiled program (a method name, a size, a Python
-function). Two members of one batch must have the same static fields and leaf shapes.
+``jax.tree_util.register_dataclass`` (``jaxauv.pytree_dataclass`` does both;
+``equinox.Module`` and ``flax.struct.dataclass`` work too). Its *traced leaves* are the
+numbers a batch may vary and ``jax.grad`` may differentiate (gains, coefficients,
+geometry); its *static fields* (``jaxauv.static_field()``, i.e. ``dataclasses.field(
+metadata={"static": True})``) are choices that fix the compiled program (a method name, a
+size, a Python function). Two members of one batch must have the same static fields and
+leaf shapes.
 
 Units are SI throughout; angles in rad. The state is ``X = (x, y, z, θ, ψ, u, v, w, q, r)``
 (10,) in the NED frame (z down); the control is ``τ = (τu [N], τq [N m], τr [N m])`` (3,);

@@ -35,7 +35,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxauv._pytree import pytree_dataclass, static_field
+from jaxauv import pytree_dataclass, static_field
 from jaxauv.controllers import FuzzyPIDController, PIDController
 from jaxauv.scenario import Scenario
 
