@@ -16,17 +16,8 @@ from jaxauv.scenario import stack
 N_SAMPLES = 300  # 15 s at T = 0.05 s
 
 
-def static(**kwargs):
-    return dataclasses.field(metadata={"static": True}, **kwargs)
-
-
-def pytree(cls):
-    """A frozen dataclass registered as a PyTree (static fields by metadata)."""
-    cls = dataclasses.dataclass(frozen=True)(cls)
-    fields = dataclasses.fields(cls)
-    meta = [f.name for f in fields if f.metadata.get("static", False)]
-    data = [f.name for f in fields if not f.metadata.get("static", False)]
-    return jax.tree_util.register_dataclass(cls, data_fields=data, meta_fields=meta)
+# The public helpers a researcher's component is written with (any registered PyTree works).
+pytree, static = jaxauv.pytree_dataclass, jaxauv.static_field
 
 
 def wrap(a):
