@@ -9,14 +9,23 @@ from jaxauv import _command_start  # noqa: F401, I001
 
 from jaxauv import fuzzy as fuzzy
 from jaxauv import metrics as metrics
+from jaxauv._pytree import pytree_dataclass as pytree_dataclass
+from jaxauv._pytree import static_field as static_field
+from jaxauv.closed_loop import LoopCarry as LoopCarry
 from jaxauv.closed_loop import RunSummary as RunSummary
+from jaxauv.closed_loop import SampleRecord as SampleRecord
 from jaxauv.closed_loop import Status as Status
 from jaxauv.closed_loop import Trajectory as Trajectory
+from jaxauv.closed_loop import init as init
+from jaxauv.closed_loop import observe as observe
 from jaxauv.closed_loop import rollout as rollout
+from jaxauv.closed_loop import sample_inputs as sample_inputs
 from jaxauv.closed_loop import simulate as simulate
 from jaxauv.closed_loop import simulate_batch as simulate_batch
+from jaxauv.closed_loop import step as step
 from jaxauv.closed_loop import summarize as summarize
 from jaxauv.closed_loop import summarize_batch as summarize_batch
+from jaxauv.closed_loop import summary_of as summary_of
 from jaxauv.controllers import BacksteppingController as BacksteppingController
 from jaxauv.controllers import FuzzyPIDController as FuzzyPIDController
 from jaxauv.controllers import PIDController as PIDController
@@ -27,6 +36,11 @@ from jaxauv.disturbance import PaperDisturbance as PaperDisturbance
 from jaxauv.disturbance import SumDisturbance as SumDisturbance
 from jaxauv.edits import with_settings as with_settings
 from jaxauv.guidance import GuidanceParams as GuidanceParams
+from jaxauv.interfaces import Controller as Controller
+from jaxauv.interfaces import Disturbance as Disturbance
+from jaxauv.interfaces import Observer as Observer
+from jaxauv.interfaces import Path as Path
+from jaxauv.interfaces import PlantParameters as PlantParameters
 from jaxauv.monte_carlo import MonteCarloResult as MonteCarloResult
 from jaxauv.monte_carlo import montecarlo as montecarlo
 from jaxauv.monte_carlo import run_batch as run_batch
