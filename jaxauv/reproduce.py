@@ -187,13 +187,19 @@ def _read_json(path: pathlib.Path) -> dict | None:
         return None
 
 
+# Where the Monte Carlo studies' summaries are looked for under ``out``: the robustness studies
+# and their rerun on a seed the calibration never saw.
+ROBUSTNESS_DIRS = {"": "robustness", ", fresh seed": "calibration/fresh_seed"}
+
+
 def robustness_results(out: pathlib.Path) -> dict:
-    """The robustness studies' summaries found under ``out/robustness/<example>/``."""
+    """The Monte Carlo studies' summaries found under ``out/<ROBUSTNESS_DIRS>/<example>/``."""
     found = {}
-    for ex in EXAMPLES:
-        summary = _read_json(out / "robustness" / ex / "summary.json")
-        if summary is not None:
-            found[ex] = summary
+    for suffix, folder in ROBUSTNESS_DIRS.items():
+        for ex in EXAMPLES:
+            summary = _read_json(out / folder / ex / "summary.json")
+            if summary is not None:
+                found[ex + suffix] = summary
     return found
 
 
@@ -373,9 +379,34 @@ def _backstepping_md(evidence: dict, calibrations: dict) -> list[str]:
         vtxt = "—" if v is None else (f"{_cell(v, 'mse')} / {_cell(v, 'mae')}")
         lines.append(f"| {name} | {ptxt} | {otxt} | {rest} | {vtxt} |")
     lines.append("")
+    lines += _backstepping_reading(evidence)
     for name, screened in calibrations.items():
         lines += _screened_backstepping_md(name, screened)
     return lines
+
+
+def _backstepping_reading(evidence: dict) -> list[str]:
+    """What the paper's backstepping rows imply, set against our runs' numbers."""
+    parts = []
+    for name, e in evidence.items():
+        p, o = e["paper"], e.get("ours")
+        if p is None or o is None or o["diverged"]:
+            continue
+        parts.append(
+            f"{name}: the paper's MSE/MAE² = {p['ratio']:.2f} means ‖ε‖ stays near its mean "
+            f"{p['mae']:.2f} m for almost the whole run, yet the run starts "
+            f"{o['initial_error']:.2f} m off the path; ours keeps a persistent offset too "
+            f"(mean ‖ε‖ over the second half {o['late_mean_error']:.2f} m) but spends "
+            f"{o['transient_share']:.0%} of Σ‖ε‖² converging in the first {TRANSIENT:g} s, "
+            f"hence MSE/MAE² = {o['ratio']:.2f}")
+    if not parts:
+        return []
+    return ["Reading: " + "; ".join(parts) + ". A row with MSE/MAE² near 1 and an error norm "
+            "near its MAE from t = 0 on is what a constant offset without an approach "
+            "transient gives: either the paper's backstepping runs started on an offset "
+            "path, or their statistics leave the approach out; neither is stated, so the "
+            "reconstruction (eqs. 25–26 with SPEC's virtual controls) is left as it is and the "
+            "two rows stay apart in MAE (the table above).", ""]
 
 
 def screened_backstepping(candidates: dict) -> dict:
@@ -507,9 +538,10 @@ def steady_state(trajectory, window: float = STEADY_WINDOW) -> dict:
     }
 
 
-def ellipse_steady_state() -> dict:
-    """:func:`steady_state` of the full 200 s ellipse fuzzy PID run (SPEC §8), run alone."""
-    scenario = build_scenario(paper_config("ellipse", "fuzzy"))
+def ellipse_steady_state(defaults: str = "calibrated") -> dict:
+    """:func:`steady_state` of the full 200 s ellipse fuzzy PID run (SPEC §8), run alone, with
+    the calibrated or the ``"previous"`` defaults."""
+    scenario = build_scenario(paper_config("ellipse", "fuzzy", defaults))
     return steady_state(jax.tree_util.tree_map(np.asarray, simulate(scenario, False)))
 
 

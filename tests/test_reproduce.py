@@ -160,9 +160,10 @@ def test_committed_tables_match_a_fresh_computation():
     assert steady["window_s"] == committed["steady_state"]["window_s"]
     for k, v in steady["mean"].items():
         assert committed["steady_state"]["mean"][k] == pytest.approx(v, rel=1e-6, abs=1e-9), k
-    # And it is the paper's §4.2 steady state to its printed digits (v, r, U) / within 0.5 %
-    # (τr, which SPEC §8 also puts at about -1008).
-    mean = steady["mean"]
+    # With the previous defaults (SPEC §8's gains) it is the paper's §4.2 steady state to its
+    # printed digits (v, r, U) / within 0.5 % (τr, which SPEC §8 also puts at about -1008); the
+    # calibrated defaults were fitted to Tables 7/8 only, and REPORT.md lists the claim for them.
+    mean = reproduce.ellipse_steady_state("previous")["mean"]
     assert round(mean["v"], 2) == -0.52
     assert round(mean["r"], 2) == 0.03
     assert round(mean["U"], 1) == 2.0
