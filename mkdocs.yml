@@ -80,10 +80,16 @@ nav:
   - The model: model.md
   - Monte Carlo studies: monte-carlo.md
   - Tuning: tuning.md
+  - Calibration: calibration.md
   - Reproducing the paper: reproduction.md
   - Performance: performance.md
   - Reliability: reliability.md
+  - Architecture: architecture.md
   - Notebooks:
+      - Quick start: notebooks/quickstart.ipynb
+      - Your own path, vehicle and controller: notebooks/custom_path.ipynb
+      - Batched gradients and sensitivities: notebooks/gradients.ipynb
+      - Tuning: notebooks/tuning.ipynb
       - Monte Carlo robustness study: notebooks/montecarlo.ipynb
   - API reference:
       - jaxauv: api/jaxauv.md
