@@ -90,6 +90,7 @@ nav:
       - Your own path, vehicle and controller: notebooks/custom_path.ipynb
       - Batched gradients and sensitivities: notebooks/gradients.ipynb
       - Tuning: notebooks/tuning.ipynb
+      - Calibration: notebooks/calibration.ipynb
       - Monte Carlo robustness study: notebooks/montecarlo.ipynb
   - API reference:
       - jaxauv: api/jaxauv.md
