@@ -243,9 +243,12 @@ def part_numpy(batches, steps, repeats) -> list[dict]:
     sys.path.insert(0, str(HERE / "baselines"))
     from numpy_closed_loop import EllipseFuzzyPID
 
+    from jaxauv.scenario import DEFAULTS
+
+    gains = {k: DEFAULTS["controller"][k] for k in ("kp0", "ki0", "kd0")}  # jaxauv's run
     rows = []
     for mode in MODES:
-        sim = EllipseFuzzyPID(defuzz=mode)
+        sim = EllipseFuzzyPID(defuzz=mode, **gains)
         for b in batches:
             x0 = np.asarray(ellipse_batch(mode, b, 1).initial_state)
             before = os.getloadavg()

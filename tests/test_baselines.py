@@ -12,7 +12,7 @@ import pytest
 
 import jaxauv
 from jaxauv.closed_loop import summary_of
-from jaxauv.scenario import paper_scenario
+from jaxauv.scenario import DEFAULTS, paper_scenario
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "experiments" / "baselines"))
 from numpy_closed_loop import EllipseFuzzyPID  # noqa: E402
@@ -37,7 +37,8 @@ def _initial_states():
 def test_numpy_baseline_matches_jaxauv(defuzz):
     x0 = _initial_states()
     n = int(round(DURATION / 0.05))
-    ours = EllipseFuzzyPID(defuzz=defuzz).run(x0, n)
+    gains = {k: DEFAULTS["controller"][k] for k in ("kp0", "ki0", "kd0")}  # the reference's
+    ours = EllipseFuzzyPID(defuzz=defuzz, **gains).run(x0, n)
     base = paper_scenario("ellipse", "fuzzy", duration=DURATION, fuzzy={"defuzz": defuzz})
     run = jax.jit(lambda s: jaxauv.rollout(s, record=False)[0])
     for i, x in enumerate(x0):

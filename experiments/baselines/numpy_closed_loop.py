@@ -68,10 +68,13 @@ def _triangles(centres: np.ndarray, x: np.ndarray) -> np.ndarray:
 class EllipseFuzzyPID:
     """The paper's Example 2 (SPEC §8) under the fuzzy PID with the case-2 model.
 
-    Defaults are SPEC §8's; ``defuzz`` is "centroid" (101 points) or "exact".
+    Defaults are SPEC §8's, the initial gains ``kp0``, ``ki0``, ``kd0`` (u, θ, ψ) its first
+    choice (jaxauv's reference defaults are calibrated: pass them to compare with jaxauv);
+    ``defuzz`` is "centroid" (101 points) or "exact".
     """
 
-    def __init__(self, defuzz: str = "centroid", T: float = 0.05, resolution: int = 101):
+    def __init__(self, defuzz: str = "centroid", T: float = 0.05, resolution: int = 101,
+                 kp0=(0.5, 1.0, 1.0), ki0=(0.005, 0.002, 0.002), kd0=(0.1, 1.0, 1.0)):
         if defuzz not in ("centroid", "exact"):
             raise ValueError(f"defuzz is {defuzz!r}; expected 'centroid' or 'exact'")
         self.defuzz, self.T = defuzz, T
@@ -84,8 +87,9 @@ class EllipseFuzzyPID:
         masses = np.array([p["m11"], p["m22"], p["m33"], p["m55"], p["m66"]])
         self.dist_force = np.array([-0.5, 0.02, 0.02, -0.15, -0.15]) * masses
         self.window, self.dist_a, self.dist_omega = (70.0, 140.0), 0.1, 0.2
-        # Gains (u, θ, ψ) and fuzzy scales (SPEC §8).
-        self.k0 = np.array([[0.5, 0.005, 0.1], [1.0, 0.002, 1.0], [1.0, 0.002, 1.0]])
+        # Initial gains (u, θ, ψ) as given, and the fuzzy scales (SPEC §8).
+        self.k0 = np.stack([np.asarray(kp0, float), np.asarray(ki0, float),
+                            np.asarray(kd0, float)], axis=-1)  # (channel, (kp, ki, kd))
         self.out_scale = np.array([[0.05] * 3, [1.0] * 3, [1.0] * 3])
         self.in_scale = np.ones((3, 2))
         # Fuzzy system, loop-invariant parts.
