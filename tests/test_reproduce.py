@@ -135,6 +135,7 @@ def test_quick_run_reports_divergence_as_divergence(quick_run):
     assert "**diverged** at t = " in report
 
 
+@pytest.mark.slow  # the whole quick study, once for these tests
 def test_quick_run_lists_every_claim(quick_run):
     """Each claim of the paper is a row of REPORT.md with its status and numbers."""
     _, out, _ = quick_run
