@@ -193,3 +193,55 @@ def test_calibrate_quick_end_to_end(tmp_path, capsys):
     # A second run into the same directory needs --resume.
     assert main(["calibrate", str(path), "--out", str(out), "--quick"]) == 2
     assert "--resume" in capsys.readouterr().err
+
+
+def test_fuzzy_leaves_guidance_and_period_choices(tmp_path):
+    """Membership gap ratios keep the centres ascending with their end points, scales and
+    guidance gains reach the run, each listed control period builds its own horizon, and the
+    calibrated values write a valid scenario file."""
+    config = paper_config("tanh", "fuzzy") | {"duration": 1.0}
+    save_scenario(config, tmp_path / "tanh_fuzzy.toml")
+    path = _write(tmp_path, """
+[[run]]
+scenario = "tanh_fuzzy.toml"
+mse = 50.0
+
+[parameters.output_scale]
+bounds = [0.01, 5.0]
+
+[parameters.input_centres]
+
+[parameters.delta_y]
+bounds = [2.0, 40.0]
+
+[parameters.kx]
+
+[choices]
+control_period = [0.05, 0.1]
+
+[montecarlo]
+size = 0
+""")
+    spec = load_calibration(path)
+    assert [p.scale for p in spec.parameters] == ["log", "log", "log", "linear"]
+    problem = cal.make_problem(spec)
+    assert [problem.nominal[t, 0].n_samples for t in range(2)] == [20, 10]
+    rng = np.random.default_rng(1)
+    unit = rng.uniform(0.05, 0.95, problem.layout.size)
+    values = problem.layout.values(jnp.asarray(unit))
+    leaves = problem.run_leaves(values, 0)
+    scenario = cal.apply_values(problem.nominal[0, 0], leaves)
+    centres = np.asarray(scenario.controller.system.input_centres)
+    original = np.asarray(problem.nominal[0, 0].controller.system.input_centres)
+    np.testing.assert_allclose(centres[:, [0, -1]], original[:, [0, -1]], rtol=1e-15)
+    assert np.all(np.diff(centres, axis=-1) > 0) and not np.allclose(centres, original)
+    np.testing.assert_allclose(scenario.guidance.delta_y, leaves["delta_y"], rtol=1e-15)
+    for t in range(2):
+        (mse, _, bad), = cal.evaluate(problem, unit[None], t)
+        assert mse.shape == (1, 1) and not bad[0, 0] and np.isfinite(mse[0, 0])
+    written = cal.calibrated_config(spec.runs[0], {k: np.asarray(v) for k, v in leaves.items()},
+                                    0.1)
+    save_scenario(written, tmp_path / "calibrated.toml")
+    calibrated = load_scenario(tmp_path / "calibrated.toml")
+    assert calibrated.n_samples == 10
+    np.testing.assert_allclose(calibrated.controller.system.input_centres, centres, rtol=1e-15)
