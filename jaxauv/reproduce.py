@@ -1,7 +1,7 @@
 """``jaxauv reproduce``: rerun the paper's study and write a report to put beside the paper.
 
 ``jaxauv reproduce [--out DIR] [--quick]`` (default ``DIR`` = ``results/paper``) runs both
-examples of SPEC §8 (tanh, ellipse) with the five controllers (PID 1, PID 2, Backstepping 1,
+examples (tanh, ellipse) with the five controllers (PID 1, PID 2, Backstepping 1,
 Backstepping 2, Fuzzy PID) and writes into ``DIR``:
 
 - ``REPORT.md`` and ``tables.json`` (the same numbers): Table 5 (fuzzy increments at the
@@ -70,8 +70,8 @@ LABELS = {
 EXAMPLE_TITLES = {"tanh": "Example 1 (tanh path)", "ellipse": "Example 2 (ellipse)"}
 INACCURATE_MODEL = {"tanh": "case 1", "ellipse": "case 2"}
 
-# Horizons [s]: the full run's are SPEC §8's; --quick also moves the disturbance window [s]
-# inside its horizon (the full run keeps SPEC §7's).
+# Horizons [s]: the full run's are the paper's; --quick also moves the disturbance window [s]
+# inside its horizon (the full run keeps the paper's).
 FULL_DURATION = {"tanh": 450.0, "ellipse": 200.0}
 QUICK_DURATION = {"tanh": 40.0, "ellipse": 40.0}
 QUICK_WINDOW = (15.0, 30.0)
@@ -409,8 +409,8 @@ def _backstepping_reading(evidence: dict) -> list[str]:
             "near its MAE from t = 0 on is what a constant offset without an approach "
             "transient gives: either the paper's backstepping runs started on an offset "
             "path, or their statistics leave the approach out; neither is stated, so the "
-            "reconstruction (eqs. 25–26 with SPEC's virtual controls) is left as it is and the "
-            "two rows stay apart in MAE (the table above).", ""]
+            "reconstruction (eqs. 25–26 with the virtual controls of the model page) is left "
+            "as it is and the two rows stay apart in MAE (the table above).", ""]
 
 
 def screened_backstepping(candidates: dict) -> dict:
@@ -543,7 +543,7 @@ def steady_state(trajectory, window: float = STEADY_WINDOW) -> dict:
 
 
 def ellipse_steady_state(defaults: str = "calibrated") -> dict:
-    """:func:`steady_state` of the full 200 s ellipse fuzzy PID run (SPEC §8), run alone, with
+    """:func:`steady_state` of the full 200 s ellipse fuzzy PID run, run alone, with
     the calibrated or the ``"previous"`` defaults."""
     scenario = build_scenario(paper_config("ellipse", "fuzzy", defaults))
     return steady_state(jax.tree_util.tree_map(np.asarray, simulate(scenario, False)))
@@ -747,7 +747,9 @@ def _batches(example: str, quick: bool) -> list[tuple[str, list[Member]]]:
     pid += [previous(c) for c in ("pid1", "pid2")]
     for sweep in KD_SWEEPS:
         for kd in KD_GRID:
-            config = cfg("pid2")
+            # PID 2 of the previous defaults (kd0 = [0.1, 1, 1], with which it diverges) with
+            # kd0 raised: the sweep that showed why, kept beside the calibrated gains.
+            config = example_config(example, "pid2", quick, "previous")
             kd0 = [0.1, kd, 1.0] if sweep == "pitch" else [0.1, kd, kd]
             config["controller"] = dict(config["controller"], kd0=kd0)
             pid.append(Member(("kd_sweep", example, sweep, kd), f"PID 2 kd0={kd0}", config))
@@ -973,8 +975,8 @@ def ordering_claims(study: Study, extras: dict) -> list[dict]:
             if other == "pid2" and alt is not None and not alt["result"]["diverged"]:
                 held = _better(ours_f, alt["result"])
                 claim["with_extra"] = {
-                    "change": f"PID 2 with kd0 = {alt['kd0']:g} in pitch and yaw (extra, not "
-                    "SPEC's default)",
+                    "change": f"PID 2 with kd0 = {alt['kd0']:g} in pitch and yaw (extra, from "
+                    "the previous defaults)",
                     "result": alt["result"],
                     "status": "held" if held else "not held",
                 }
@@ -1399,8 +1401,8 @@ def kd_sweep_figure(tables: dict):
             )
         fz = tables["table7" if example == "tanh" else "table8"]["rows"]["fuzzy"]["ours"]["mse"]
         if fz is not None:
-            ax.axhline(fz, color="C4", ls="--", lw=1.0, label="Fuzzy PID (SPEC defaults)")
-        ax.set_xlabel("kd0 (SPEC default 1.0)")
+            ax.axhline(fz, color="C4", ls="--", lw=1.0, label="Fuzzy PID (reference defaults)")
+        ax.set_xlabel("kd0 (previous default 1.0)")
         ax.set_ylabel("MSE [m²]")
         ax.set_title(f"{EXAMPLE_TITLES[example]}; x at the top: diverged")
         ax.margins(y=0.25)
@@ -1733,9 +1735,8 @@ def write_report(tables: dict, out: pathlib.Path) -> pathlib.Path:
         "",
         "Computed with `fuzzy.infer(fuzzy.paper_system(family, n_sets), e, ec)` (Mamdani, min "
         "implication, max aggregation, discrete centroid over 101 points). The universes are "
-        "SPEC §5's "
-        "[reconstructed] ones (e ∈ [−0.3, 0.3], ec ∈ [−1.5, 1.5], Δkp ∈ [0, 3], Δki ∈ [−0.005, "
-        "0.005], "
+        "the reconstructed ones of the model page, docs/model.md (e ∈ [−0.3, 0.3], "
+        "ec ∈ [−1.5, 1.5], Δkp ∈ [0, 3], Δki ∈ [−0.005, 0.005], "
         'Δkd ∈ [−1, 4]). "match" = ours rounded to the printed digits equals the printed value.',
         "",
         "The paper's **7-valued GMF** and **5-valued TMF** columns cannot be reproduced from "
@@ -1766,8 +1767,8 @@ def write_report(tables: dict, out: pathlib.Path) -> pathlib.Path:
             f"{table['duration_s']:g} s, inaccurate model = {table['inaccurate_model']}, "
             "disturbance on "
             f"{table['disturbance_window_s'][0]:g}–{table['disturbance_window_s'][1]:g} s. "
-            "MSE = mean over samples of xe² + ye² + ze², MAE = mean of ‖ε‖ (SPEC §8 "
-            "[reconstructed]). "
+            "MSE = mean over samples of xe² + ye² + ze², MAE = mean of ‖ε‖ (reconstructed; "
+            "docs/model.md). "
             f'(The paper captions Table {number} "{caption} following"; its content is the '
             f"{ex} example.)",
             "",
@@ -1891,7 +1892,7 @@ def write_report(tables: dict, out: pathlib.Path) -> pathlib.Path:
 
     # ---------------------------------------------------------------- PID 2
     any_diverged = any(p2["default_runs"][ex]["diverged"] for ex in EXAMPLES)
-    L += ["## PID 2 diverges with SPEC's default gains" if any_diverged else
+    L += ["## PID 2 diverges with the default gains" if any_diverged else
           "## PID 2: converging with the calibrated gains, diverging with the previous ones", ""]
     for ex in EXAMPLES:
         r = p2["default_runs"][ex]
@@ -1941,11 +1942,11 @@ def write_report(tables: dict, out: pathlib.Path) -> pathlib.Path:
         "(m33 − m11) u w, are cancelled only in part. The fuzzy PID's scheduled gains (kp ≈ 1 + "
         "Δkp, "
         "Δkp ∈ [0, 3]; kd ≈ 1 + Δkd, Δkd ∈ [−1, 4]) are larger and keep the same loop stable. "
-        + ("The paper prints no gains, so this is a consequence of SPEC's [choice] defaults "
+        + ("The paper prints no gains, so this is a consequence of the chosen defaults "
            "(kp0 = kd0 = 1), not evidence about the paper's own PID 2; but with them, the claims "
            "that involve PID 2 cannot be tested as printed." if any_diverged else
-           "This is why PID 2 diverged in both examples with the previous defaults (SPEC §8's "
-           "[choice] kp0 = kd0 = 1, the tables' previous column); the calibrated gains are "
+           "This is why PID 2 diverged in both examples with the previous defaults (the "
+           "chosen kp0 = kd0 = 1, the tables' previous column); the calibrated gains are "
            "larger in pitch and yaw and keep the loop stable."),
         "",
         "**Extra (clearly not the paper's setting, and not replacing the numbers above):** PID 2 "
@@ -1991,16 +1992,14 @@ def write_report(tables: dict, out: pathlib.Path) -> pathlib.Path:
             )
     L += [
         "",
-        "Likely causes, none of which the paper prints: the sampling period T (SPEC: 0.05 s), "
+        "Likely causes, none of which the paper prints: the sampling period T (here 0.05 s), "
         "the initial "
         "PID gains kp0, ki0, kd0, the LOS look-ahead distances Δy, Δz and gains kx, ky, kz, the "
-        "backstepping gains and virtual controls (SPEC §4 [reconstructed]), the fuzzy universes "
-        "(SPEC §5 [reconstructed]) and the per-channel output scales of the fuzzy increments "
-        "(SPEC §5 [choice]: surge 0.05), ec(0) = 0 and the command derivatives' backward "
-        "differences "
-        "(SPEC §4 [choice]), the run durations (SPEC §8 [choice]: 450 s, 200 s) and s(0) = 0, "
-        "and the "
-        "metric definitions (SPEC §8 [reconstructed]).",
+        "backstepping gains and virtual controls (reconstructed), the fuzzy universes "
+        "(reconstructed) and the per-channel output scales of the fuzzy increments "
+        "(chosen: surge 0.05), ec(0) = 0 and the command derivatives' backward differences "
+        "(chosen), the run durations (chosen: 450 s, 200 s) and s(0) = 0, and the metric "
+        "definitions (reconstructed); the model page (docs/model.md) gives each with its reason.",
     ]
     shares = [
         r["ours"]["transient_share"]
@@ -2023,9 +2022,8 @@ def write_report(tables: dict, out: pathlib.Path) -> pathlib.Path:
         "## Sensitivity analysis (§3.4) on the closed loop",
         "",
         "The paper's §3.4 compares the three fuzzy systems at four input points (Table 5). Here "
-        "the "
-        "whole closed loop runs with each (SPEC-default gains and scales, the example's inaccurate "
-        "model, disturbance on). MSE [m²] / MAE [m]:",
+        "the whole closed loop runs with each (the reference gains and scales, the example's "
+        "inaccurate model, disturbance on). MSE [m²] / MAE [m]:",
         "",
         "| fuzzy system | " + " | ".join(EXAMPLE_TITLES[ex] for ex in EXAMPLES) + " |",
         "|---|" + "---|" * len(EXAMPLES),
