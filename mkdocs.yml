@@ -41,6 +41,9 @@ extra_javascript:
   - javascripts/mathjax.js
   - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
 
+hooks:
+  - docs/_hooks/scenario_reference.py
+
 plugins:
   - search
   # Notebooks are shown with the outputs they were committed with; nothing is run here.
@@ -78,6 +81,7 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - The model: model.md
+  - Scenario files: scenario-file.md
   - Monte Carlo studies: monte-carlo.md
   - Tuning: tuning.md
   - Calibration: calibration.md
@@ -105,6 +109,7 @@ exclude_docs: |
   /results/**/*.toml
   /results/**/*.log
   /_griffe/
+  /_hooks/
 
 validation:
   omitted_files: warn

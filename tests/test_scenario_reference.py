@@ -1,0 +1,70 @@
+"""The scenario-file reference (``jaxauv.scenario_reference``) against the code it documents:
+every key of the defaults has an entry, no entry names a key that does not exist, and each
+stated bound and choice is the one the validator enforces."""
+
+from __future__ import annotations
+
+import copy
+import re
+
+import pytest
+
+from jaxauv import scenario_reference as ref
+from jaxauv.scenario_file import validate
+
+KEYS = dict(ref.documented_keys())
+
+
+def test_every_key_is_documented_and_every_entry_is_a_key():
+    assert set(KEYS) == set(ref.KEY_DOCS)
+    assert set(ref.ALLOWED) <= set(KEYS)
+    text = ref.reference_markdown()
+    for dotted in KEYS:
+        assert re.search(rf"[`.]{re.escape(dotted.split('.')[-1])}[` ]", text), dotted
+
+
+def _config(dotted: str, value) -> dict:
+    """A minimal file setting ``dotted`` (path-kind keys with their kind) to ``value``."""
+    parts = dotted.split(".")
+    if parts[0] == "path" and len(parts) == 3:
+        return {"path": {"kind": parts[1], parts[2]: value}}
+    config: dict = {}
+    table = config
+    for part in parts[:-1]:
+        table = table.setdefault(part, {})
+    table[parts[-1]] = value
+    return config
+
+
+def _refused(config: dict, dotted: str) -> bool:
+    try:
+        validate(config)
+    except ValueError as err:
+        return dotted.split(".")[-1] in str(err)
+    return False
+
+
+@pytest.mark.parametrize("dotted", [k for k, v in ref.ALLOWED.items() if v.startswith(">")])
+def test_stated_bounds_are_the_validators(dotted):
+    default = KEYS[dotted]
+    strict = ref.ALLOWED[dotted].startswith("> 0")
+    bad, edge = (0.0, 1.0) if strict else (-1.0, 0.0)
+    if isinstance(default, list):
+        rows = copy.deepcopy(default)
+        target = rows[0] if isinstance(rows[0], list) else rows
+        target[0] = bad
+        assert _refused(_config(dotted, rows), dotted), dotted
+        target[0] = edge
+        validate(_config(dotted, rows))
+    else:
+        assert _refused(_config(dotted, bad), dotted), dotted
+        validate(_config(dotted, edge))
+
+
+@pytest.mark.parametrize("dotted", [k for k, v in ref.ALLOWED.items() if '"' in v
+                                    and k != "plant.params"])
+def test_stated_choices_are_the_validators(dotted):
+    choices = [c.split('"')[1] for c in ref.ALLOWED[dotted].split("\\|")]
+    for choice in choices:
+        validate(_config(dotted, choice))
+    assert _refused(_config(dotted, "no_such_choice"), dotted)
