@@ -589,7 +589,8 @@ def test_sigint_and_sigterm_end_tune_promptly_with_its_checkpoint_named(tmp_path
     rng = random.Random(4)
     for sig, status in ((signal.SIGINT, 130), (signal.SIGTERM, 143)):
         out = tmp_path / f"out-{status}"
-        argv = ["tune", str(scenario), "--out", str(out), "--steps", "200", "--batch", "2",
+        # Far more steps than fit in the 3-9 s before the signal, whatever the machine.
+        argv = ["tune", str(scenario), "--out", str(out), "--steps", "100000", "--batch", "2",
                 "--validation-size", "2", "--validate-every", "1", "--no-plots"]
         code, err, took = _interrupt(argv, sig, rng.uniform(3.0, 9.0))
         assert "Traceback" not in err and "Segmentation" not in err, err
@@ -602,10 +603,12 @@ def test_sigint_and_sigterm_end_tune_promptly_with_its_checkpoint_named(tmp_path
 
 def test_sigint_ends_montecarlo_promptly_and_keeps_the_earlier_run(tmp_path):
     scenario = tmp_path / "s.toml"
-    scenario.write_text(BASE.replace("duration = 1.0", "duration = 20.0"))
+    # 4096 runs of 8000 samples: far more work than the 3-8 s before the signal on any machine
+    # (33M realisation-steps), so the signal always finds the study running.
+    scenario.write_text(BASE.replace("duration = 1.0", "duration = 400.0"))
     out = tmp_path / "out"
     earlier = _plant_earlier_run(out, "montecarlo")
-    argv = ["montecarlo", str(scenario), "--out", str(out), "--n", "64", "--quiet"]
+    argv = ["montecarlo", str(scenario), "--out", str(out), "--n", "4096", "--quiet"]
     code, err, took = _interrupt(argv, signal.SIGINT, random.Random(5).uniform(3.0, 8.0))
     assert code in (130, -signal.SIGINT), err
     assert "Traceback" not in err and took < EXIT_WITHIN_S
