@@ -29,11 +29,9 @@ atomically (``optimize.checkpoint``) after every global batch and every k gradie
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import functools
 import hashlib
-import io
 import json
 import math
 import pathlib
@@ -53,6 +51,7 @@ from optimize import checkpoint as ckpt
 from optimize.calibration_file import MEMBERSHIP, CalibrationSpec, ParameterSpec
 from optimize.objective import run_summary
 from optimize.targets import with_values
+from optimize.training import write_log
 
 CHECKPOINT_FILE = "checkpoint.npz"
 LOG_FILE = "log.csv"
@@ -485,17 +484,6 @@ class Progress:
         self.stream.flush()
 
 
-def write_log(path: pathlib.Path, log: list[dict]) -> None:
-    """``log.csv`` (``LOG_FIELDS``), atomically."""
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=LOG_FIELDS, extrasaction="ignore",
-                            lineterminator="\n")
-    writer.writeheader()
-    for row in log:
-        writer.writerow({k: ("" if row.get(k) is None else row[k]) for k in LOG_FIELDS})
-    ckpt.write_atomic(path, buffer.getvalue().encode("utf-8"))
-
-
 def calibrate(
     spec: CalibrationSpec,
     *,
@@ -571,7 +559,7 @@ def calibrate(
         ckpt.save(path, {"z": jnp.asarray(z), "best_z": jnp.asarray(best_z),
                          "opt_state": opt_state},
                   {"fingerprint": fingerprint, "state": meta_state})
-        write_log(out_dir / LOG_FILE, state["log"])
+        write_log(out_dir / LOG_FILE, state["log"], LOG_FIELDS)
         if stop_after is not None and state["checkpoints"] >= stop_after:
             raise Stop
 

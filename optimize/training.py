@@ -367,14 +367,16 @@ class TuneResult:
         return [(r["step"], r["val_loss"]) for r in self.log if r.get("val_loss") is not None]
 
 
-def write_log(path: str | pathlib.Path, log: list[dict]) -> None:
-    """``log.csv`` (``LOG_FIELDS``; empty cells where a row has no value), atomically."""
+def write_log(path: str | pathlib.Path, log: list[dict],
+              fields: tuple[str, ...] = LOG_FIELDS) -> None:
+    """``log.csv`` with the columns ``fields`` (empty cells where a row has no value),
+    atomically; ``tune``'s and ``calibrate``'s logs."""
     buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=LOG_FIELDS, extrasaction="ignore",
+    writer = csv.DictWriter(buffer, fieldnames=fields, extrasaction="ignore",
                             lineterminator="\n")
     writer.writeheader()
     for row in log:
-        writer.writerow({k: ("" if row.get(k) is None else row[k]) for k in LOG_FIELDS})
+        writer.writerow({k: ("" if row.get(k) is None else row[k]) for k in fields})
     ckpt.write_atomic(path, buffer.getvalue().encode("utf-8"))
 
 
