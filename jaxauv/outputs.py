@@ -53,6 +53,14 @@ _STAGING, _COMMIT = ".staging-", ".commit-"
 _TEMPORARY = re.compile(r"^\..+\.[A-Za-z0-9_]{8}\.tmp$")  # mkstemp's 8 random characters
 
 
+def _is_run_name(name: str) -> bool:
+    """A file name of a run: ``NAME`` or ``FOLDER/NAME``, each a plain name (no ``..``, no
+    hidden or absolute part), and not the manifest."""
+    parts = name.split("/")
+    return (0 < len(parts) <= 2 and name != MANIFEST
+            and all(p and p not in (".", "..") and not p.startswith(".") for p in parts))
+
+
 class OutputError(OSError):
     """A file of a run could not be written (full disk, permissions); the earlier run stands."""
 
@@ -162,13 +170,17 @@ def _roll_forward(directory: pathlib.Path, commit: pathlib.Path) -> None:
         new = json.loads(staged_manifest.read_text(encoding="utf-8"))
         for name in new["files"]:
             if (commit / name).exists():
+                (directory / name).parent.mkdir(exist_ok=True)
                 os.replace(commit / name, directory / name)
         old = read_manifest(directory)
         if old is not None:
             for name in old.get("files", {}):
-                if name not in new["files"] and name != MANIFEST:
+                if name not in new["files"] and name != MANIFEST and _is_run_name(name):
                     with contextlib.suppress(FileNotFoundError):
                         (directory / name).unlink()
+                    if "/" in name:  # a folder of the earlier run that is now empty goes too
+                        with contextlib.suppress(OSError):
+                            (directory / name).parent.rmdir()
         os.replace(staged_manifest, directory / MANIFEST)
     shutil.rmtree(commit, ignore_errors=True)
     _fsync_dir(directory)
@@ -275,9 +287,12 @@ class RunOutputs:
             ) from None
 
     def path(self, name: str) -> pathlib.Path:
-        """Where file ``name`` of the run is staged (for writers that take a path)."""
-        if "/" in name or name in ("", ".", "..", MANIFEST):
+        """Where file ``name`` of the run is staged (for writers that take a path): a file
+        name, or ``FOLDER/NAME`` for a file in one folder of the output directory."""
+        if not _is_run_name(name):
             raise ValueError(f"{name!r} is not a file name of a run")
+        if "/" in name:
+            (self.staging / name).parent.mkdir(exist_ok=True)
         return self.staging / name
 
     def write_bytes(self, name: str, data: bytes) -> pathlib.Path:
@@ -307,8 +322,13 @@ class RunOutputs:
         """
         try:
             files = {}
-            for p in self.staging.iterdir():  # each name must be free for a file to replace
-                target = self.directory / p.name
+            staged = self._staged()
+            for name in staged:  # each name must be free for a file to replace
+                target = self.directory / name
+                if "/" in name and (target.parent.is_symlink() or target.parent.is_file()):
+                    raise OutputError(
+                        errno.ENOTDIR, f"cannot write {target}: {target.parent} is not a folder"
+                    )
                 if target.is_dir() and not target.is_symlink():
                     raise OutputError(
                         errno.EISDIR, f"cannot write {target}: a directory is in the way"
@@ -316,9 +336,9 @@ class RunOutputs:
             for name in self._kept:
                 p = self.directory / name
                 files[name] = {"bytes": p.stat().st_size, "sha256": _sha256(p)}
-            for p in sorted(self.staging.iterdir()):
-                if not _TEMPORARY.match(p.name):
-                    files[p.name] = {"bytes": p.stat().st_size, "sha256": _sha256(p)}
+            for name in staged:
+                p = self.staging / name
+                files[name] = {"bytes": p.stat().st_size, "sha256": _sha256(p)}
             manifest = {
                 "format": MANIFEST_FORMAT,
                 "run": self.run_id,
@@ -340,6 +360,17 @@ class RunOutputs:
         self.files = files
         self._release()
         return manifest
+
+    def _staged(self) -> list[str]:
+        """The staged files' names (``NAME`` or ``FOLDER/NAME``), temporaries left out."""
+        names = []
+        for p in sorted(self.staging.iterdir()):
+            if p.is_dir():
+                names += [f"{p.name}/{q.name}" for q in sorted(p.iterdir())
+                          if q.is_file() and not _TEMPORARY.match(q.name)]
+            elif not _TEMPORARY.match(p.name):
+                names.append(p.name)
+        return names
 
     def abort(self) -> None:
         """Drop the staged files; ``directory`` keeps the earlier run."""

@@ -44,6 +44,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from jaxauv import outputs
 from jaxauv.controllers import BacksteppingController
 from jaxauv.scenario import Scenario, build_scenario
 from jaxauv.uncertainty import sample_scenarios, spec_from_table
@@ -51,7 +52,7 @@ from optimize import checkpoint as ckpt
 from optimize.calibration_file import MEMBERSHIP, CalibrationSpec, ParameterSpec
 from optimize.objective import run_summary
 from optimize.targets import with_values
-from optimize.training import write_log
+from optimize.training import check_fingerprint, write_log
 
 CHECKPOINT_FILE = "checkpoint.npz"
 LOG_FILE = "log.csv"
@@ -441,10 +442,58 @@ class CalibrationResult:
         return {k: np.asarray(v) for k, v in self.problem.layout.values(u).items()}
 
 
-def _fingerprint(problem: Problem) -> str:
-    text = json.dumps({"raw": problem.spec.raw, "duration": problem.duration,
-                       "size": problem.size}, sort_keys=True, default=str)
+def _digest(obj) -> str:
+    text = json.dumps(obj, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()
+
+
+def fingerprint(problem: Problem, quick: bool) -> dict:
+    """What a resumed calibration must share with the run that wrote its checkpoint: the
+    calibration file (targets, parameters, bounds, seeds, every stage's settings), the content
+    of each run's scenario file, the horizon, the Monte Carlo size and ``quick``."""
+    return {
+        "calibration_digest": _digest(problem.spec.raw),
+        **{f"{r.name}.scenario_digest": _digest(r.config) for r in problem.spec.runs},
+        "quick": bool(quick),
+        "duration": problem.duration,
+        "montecarlo_size": problem.size,
+    }
+
+
+_STATE_KEYS = {"screen": list, "screen_runs": list, "robust": dict, "step": int,
+               "best_total": (int, float), "best_t": int, "log": list, "elapsed": (int, float),
+               "global_done": bool, "checkpoints": int}
+
+
+def _checked_state(state, path, n_t: int, n_units: int, steps: int) -> dict:
+    """The checkpoint's loop state, refused if an entry is missing, mistyped or out of range."""
+    def refuse(what: str):
+        return ckpt.CheckpointError(f"{path}: {what}")
+
+    if not isinstance(state, dict) or not set(_STATE_KEYS) <= set(state):
+        keys = sorted(state) if isinstance(state, dict) else state
+        raise refuse(f"its state has the keys {keys!r:.80}; expected {', '.join(_STATE_KEYS)}")
+    for key, kind in _STATE_KEYS.items():
+        if not isinstance(state[key], kind) or (isinstance(state[key], bool) and kind is not bool):
+            raise refuse(f"state.{key} is {state[key]!r:.60}; expected a {kind}")
+    for key in ("screen", "screen_runs"):
+        rows = state[key]
+        if len(rows) != n_t or any(not isinstance(row, list) or len(row) != n_units
+                                   for row in rows):
+            raise refuse(f"state.{key} does not hold {n_t} x {n_units} candidates (a checkpoint "
+                         "of another calibration?)")
+    if not all(x is None or (isinstance(x, (int, float)) and not math.isnan(x))
+               for row in state["screen"] for x in row):
+        raise refuse("state.screen holds a value that is not a number")
+    if not 0 <= state["step"] <= steps:
+        raise refuse(f"state.step is {state['step']}; expected 0 ... {steps}")
+    if not 0 <= state["best_t"] < n_t:
+        raise refuse(f"state.best_t is {state['best_t']}; expected 0 ... {n_t - 1}")
+    if not (math.isfinite(state["elapsed"]) and state["elapsed"] >= 0):
+        raise refuse(f"state.elapsed is {state['elapsed']!r}; expected a finite time >= 0")
+    if state["global_done"] and "best_terms" not in state:
+        raise refuse("its state finished the global stage but holds no best_terms")
+    return state
 
 
 def robust_batch(problem: Problem, quick: bool) -> int:
@@ -507,7 +556,8 @@ def calibrate(
         A ``CalibrationResult``.
 
     Raises:
-        ValueError: a checkpoint written by another calibration.
+        ValueError: a checkpoint written by another calibration (a different file, scenario
+            file or ``quick``), or damaged (``optimize.checkpoint.CheckpointError``).
     """
     problem = make_problem(spec, quick)
     g, gd = spec.settings["global"], spec.settings["gradient"]
@@ -530,16 +580,17 @@ def calibrate(
     path = out_dir / CHECKPOINT_FILE if out_dir is not None else None
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
-    fingerprint = _fingerprint(problem)
+        outputs.remove_temporaries(out_dir, (CHECKPOINT_FILE, LOG_FILE))  # of a killed write
+    run_fingerprint = fingerprint(problem, quick)
     d = problem.layout.size
     template_opt = optimizer.init(jnp.zeros(d))
     if resume and path is not None and path.exists():
+        meta = ckpt.read_meta(path)  # a foreign run is named before its arrays are read
+        check_fingerprint(meta["fingerprint"], run_fingerprint, path, "calibration")
         trees, meta = ckpt.load(path, {"z": jnp.zeros(d), "best_z": jnp.zeros(d),
-                                       "opt_state": template_opt})
-        if meta["fingerprint"] != fingerprint:
-            raise ValueError(f"{path} was written by another calibration (a different file, "
-                             "or --quick); resume with the same settings or use a new --out")
-        state = meta["state"]
+                                       "opt_state": template_opt},
+                                finite=("z", "best_z", "opt_state"))
+        state = _checked_state(meta["state"], path, n_t, len(units), steps)
         state["z"], state["best_z"] = np.asarray(trees["z"]), np.asarray(trees["best_z"])
         state["opt_state"] = trees["opt_state"]
     started = time.perf_counter() - state["elapsed"]
@@ -558,7 +609,7 @@ def calibrate(
         opt_state = state["opt_state"] if state["opt_state"] is not None else template_opt
         ckpt.save(path, {"z": jnp.asarray(z), "best_z": jnp.asarray(best_z),
                          "opt_state": opt_state},
-                  {"fingerprint": fingerprint, "state": meta_state})
+                  {"fingerprint": run_fingerprint, "state": meta_state})
         write_log(out_dir / LOG_FILE, state["log"], LOG_FIELDS)
         if stop_after is not None and state["checkpoints"] >= stop_after:
             raise Stop

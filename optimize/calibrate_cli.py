@@ -22,6 +22,7 @@ import argparse
 import json
 import math
 import pathlib
+import shlex
 
 import numpy as np
 
@@ -50,8 +51,35 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
+def _resume_command(args: argparse.Namespace) -> str:
+    argv = list(getattr(args, "argv", None)
+                or ["calibrate", str(args.calibration), "--out", str(args.out)])
+    if "--resume" not in argv:
+        argv.append("--resume")
+    return shlex.join(["jaxauv", *argv])
+
+
+def _interrupted_message(args: argparse.Namespace, checkpoint_file: pathlib.Path) -> str:
+    """What a signal leaves: the last checkpoint (and its stage) and the command to resume."""
+    from optimize.checkpoint import read_meta
+
+    if not checkpoint_file.exists():
+        return "no checkpoint written yet (interrupted before the first one); nothing to resume"
+    try:
+        state = read_meta(checkpoint_file)["state"]
+        where = (f"gradient step {state['step']}" if state["global_done"]
+                 else f"global stage, {sum(x is not None for row in state['screen'] for x in row)}"
+                      " candidates screened")
+    except (ValueError, KeyError, TypeError):
+        return f"{checkpoint_file} could not be read back"
+    return (f"last checkpoint {checkpoint_file} ({where}) kept; resume with: "
+            f"{_resume_command(args)}")
+
+
 def run(args: argparse.Namespace) -> int:
-    """``jaxauv calibrate``: calibrate, then write the results."""
+    """``jaxauv calibrate``: calibrate, then write the results as one committed set."""
+    from jaxauv.cli import output_failure, start_outputs
+    from jaxauv.interrupts import exit_on_signal
     from optimize import calibrate as cal
     from optimize.calibration_file import load_calibration
 
@@ -62,17 +90,35 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as err:
         raise CommandError(" ".join(str(err).split("\n"))) from None
     out = prepare_output_dir(args.out)
-    if (out / cal.CHECKPOINT_FILE).exists() and not args.resume:
-        raise CommandError(f"{out / cal.CHECKPOINT_FILE} exists: pass --resume to continue that "
-                           "run, or choose another --out")
+    settings = {"calibration": str(args.calibration), "quick": bool(args.quick),
+                "resume": bool(args.resume), "no_plots": bool(args.no_plots)}
+    run_outputs = start_outputs(out, "calibrate", settings)
+    checkpoint_file = out / cal.CHECKPOINT_FILE
     try:
-        result = cal.calibrate(spec, quick=args.quick, out=out, resume=args.resume,
-                               progress=True)
-    except ValueError as err:
-        raise CommandError(str(err)) from None
-    summary = write_results(out, result, args)
-    if not args.no_plots:
-        write_figures(out, result, summary)
+        if checkpoint_file.exists() and not args.resume:
+            raise CommandError(f"{checkpoint_file} exists: pass --resume to continue that "
+                               "run, or choose another --out")
+        with exit_on_signal("jaxauv calibrate",
+                            lambda: _interrupted_message(args, checkpoint_file)):
+            try:
+                result = cal.calibrate(spec, quick=args.quick, out=out, resume=args.resume,
+                                       progress=True)
+            except ValueError as err:
+                raise CommandError(str(err)) from None
+            except OSError as err:  # a checkpoint that could not be written (full disk)
+                raise output_failure(err, out) from None
+            try:
+                summary = write_results(run_outputs, result, args)
+                if not args.no_plots:
+                    write_figures(run_outputs, result, summary)
+                for name in (cal.CHECKPOINT_FILE, cal.LOG_FILE):
+                    if (out / name).exists():
+                        run_outputs.keep(name)
+                run_outputs.commit()
+            except OSError as err:
+                raise output_failure(err, out) from None
+    finally:
+        run_outputs.abort()  # a no-op after the commit
     b, s = summary["best"]["terms"], summary["start"]["terms"]
     print(f"calibrated {spec.name}: fit L {s['fit']:.4g} -> {b['fit']:.4g}, total "
           f"{s['total']:.4g} -> {b['total']:.4g} (T = {summary['control_period']:g} s)")
@@ -92,11 +138,11 @@ def _json_safe(x):
     return x
 
 
-def write_results(out: pathlib.Path, result, args) -> dict:
-    """calibrated.json and scenarios/<run>.toml, each written atomically."""
+def write_results(out, result, args) -> dict:
+    """calibrated.json, candidates.json and scenarios/<run>.toml into ``out`` (a
+    ``jaxauv.outputs.RunOutputs``), each written atomically."""
     from jaxauv.scenario_file import dump_config, validate
     from optimize import calibrate as cal
-    from optimize.checkpoint import write_atomic
 
     problem = result.problem
     t_best = problem.periods.index(result.best_period)
@@ -112,14 +158,11 @@ def write_results(out: pathlib.Path, result, args) -> dict:
         "best": {"terms": result.best,
                  "runs": cal.run_table(problem, result.best_unit, t_best, pad)},
     }
-    write_atomic(out / "calibrated.json",
-                 (json.dumps(_json_safe(summary), indent=2) + "\n").encode("utf-8"))
+    out.write_text("calibrated.json", json.dumps(_json_safe(summary), indent=2) + "\n")
     screened = {"runs": [r.name for r in problem.spec.runs],
                 "parameters": [p.name for p in problem.layout.parameters],
                 "candidates": result.candidates}
-    write_atomic(out / "candidates.json", json.dumps(_json_safe(screened)).encode("utf-8"))
-    scenarios = out / "scenarios"
-    scenarios.mkdir(exist_ok=True)
+    out.write_text("candidates.json", json.dumps(_json_safe(screened)))
     periods = problem.spec.control_periods
     for r, run in enumerate(problem.spec.runs):
         leaves = problem.run_leaves(values, r)
@@ -128,16 +171,16 @@ def write_results(out: pathlib.Path, result, args) -> dict:
                   + (" --quick" if args.quick else "")
                   + f"\nfit L of the calibration {result.best['fit']:.6g}")
         text = dump_config(validate(config, source=str(run.path)), header)
-        write_atomic(scenarios / f"{run.name}.toml", text.encode("utf-8"))
+        out.write_text(f"scenarios/{run.name}.toml", text)
     return summary
 
 
-def write_figures(out: pathlib.Path, result, summary: dict) -> list[pathlib.Path]:
-    """fit.png and loss.png."""
+def write_figures(out, result, summary: dict) -> list[pathlib.Path]:
+    """fit.png and loss.png into ``out`` (a ``jaxauv.outputs.RunOutputs``)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from jaxauv.plots import save
+    from jaxauv.plots import DPI
 
     def figure(w, h):
         fig = Figure(figsize=(w, h), layout="constrained")
@@ -164,8 +207,7 @@ def write_figures(out: pathlib.Path, result, summary: dict) -> list[pathlib.Path
     axes[0].set_title(f"Fit per run: fit L {summary['start']['terms']['fit']:.3g} → "
                       f"{summary['best']['terms']['fit']:.3g} (× = diverged)")
     axes[1].set_xticks(x, runs, rotation=30, ha="right", fontsize=8)
-    paths = [out / "fit.png"]
-    save(fig, paths[0])
+    paths = [out.save_figure(fig, "fit.png", DPI)]
 
     fig = figure(9.0, 3.8)
     left, right = fig.subplots(1, 2)
@@ -182,6 +224,5 @@ def write_figures(out: pathlib.Path, result, summary: dict) -> list[pathlib.Path
         right.legend(fontsize=8)
     right.set_xlabel("gradient step")
     right.set_title("Gradient stage")
-    paths.append(out / "loss.png")
-    save(fig, paths[1])
+    paths.append(out.save_figure(fig, "loss.png", DPI))
     return paths

@@ -40,6 +40,7 @@ import dataclasses
 import difflib
 import math
 import pathlib
+import re
 from typing import Any
 
 from jaxauv.scenario_file import load_config, read_toml
@@ -67,6 +68,7 @@ MEMBERSHIP_BOUNDS = (0.5, 2.0)
 # Default bounds of other leaves, relative to the start value: [start / f, start · f].
 DEFAULT_SPREAD = 10.0
 
+RUN_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,99}")  # scenarios/<name>.toml in the output
 TOP_KEYS = ("name", "run", "parameters", "seed", "choices", "loss", "montecarlo", "global",
             "gradient", "quick")
 RUN_KEYS = ("name", "scenario", "mse", "mae", "converges")
@@ -222,8 +224,9 @@ def _runs(problems: list, raw: Any, base: pathlib.Path) -> list[RunSpec]:
             problems.append(f"{where}.scenario {scenario!r}: {str(err).splitlines()[0]}")
             continue
         name = r.get("name", path.stem)
-        if not isinstance(name, str) or name in names:
-            problems.append(f"{where}.name is {name!r}; expected a string no other run has")
+        if not isinstance(name, str) or name in names or not RUN_NAME.fullmatch(name):
+            problems.append(f"{where}.name is {name!r}; expected a name no other run has, of "
+                            "letters, digits, '_', '-' and '.' (it names the run's output file)")
             continue
         names.add(name)
         targets = {}

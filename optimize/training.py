@@ -545,7 +545,7 @@ def tune(
     if resume and path is not None and path.exists():
         template_val = _validation_template(validation_size)
         meta = ckpt.read_meta(path)  # a foreign setup is named before its arrays are read
-        _check_fingerprint(meta["fingerprint"], fingerprint, path)
+        check_fingerprint(meta["fingerprint"], fingerprint, path)
         trees, meta = ckpt.load(path, {
             "trainable": trainable, "opt_state": opt_state, "best": trainable,
             "validation_before": template_val, "validation_best": template_val,
@@ -711,7 +711,9 @@ def _shown(value) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def _check_fingerprint(stored, current: dict, path) -> None:
+def check_fingerprint(stored, current: dict, path, what: str = "tuning setup") -> None:
+    """Refuse a checkpoint whose fingerprint differs from ``current``, naming each setting
+    that differs (``what`` wrote it: "tuning setup", "calibration")."""
     if not isinstance(stored, dict):
         raise ckpt.CheckpointError(f"{path}: its fingerprint is {_shown(stored)}; expected a "
                                    "table (a damaged or foreign checkpoint)")
@@ -723,8 +725,8 @@ def _check_fingerprint(stored, current: dict, path) -> None:
             for k in differ
         )
         raise ckpt.CheckpointError(
-            f"{path} was written by a different tuning setup ({details}); resume with the same "
-            "settings and scenario file, or use a new output directory")
+            f"{path} was written by a different {what} ({details}); resume with the same "
+            "settings and files, or use a new output directory")
 
 
 _STATE_KEYS = {"step": int, "best_step": int, "best_validation": (int, float),

@@ -128,7 +128,7 @@ def test_resume_refuses_another_calibration(tmp_path):
     spec = load_calibration(_write(tmp_path, BASE))
     cal.calibrate(spec, out=tmp_path / "run", stop_after=1)
     other = load_calibration(_write(tmp_path, BASE.replace("size = 3", "size = 4"), "b.toml"))
-    with pytest.raises(ValueError, match="written by another calibration"):
+    with pytest.raises(ValueError, match="written by a different calibration"):
         cal.calibrate(other, out=tmp_path / "run", resume=True)
 
 

@@ -337,9 +337,12 @@ def _assert_consistent(directory: pathlib.Path) -> dict | None:
     """After recovery: the manifest names exactly the files there, with their digests."""
     outputs.recover(directory)
     manifest = outputs.read_manifest(directory)
-    names = {p.name for p in directory.iterdir()}
+    names = {p.name for p in directory.iterdir() if not p.is_dir()}
+    for folder in (p for p in directory.iterdir() if p.is_dir()):  # FOLDER/NAME files
+        names |= {f"{folder.name}/{q.name}" for q in folder.iterdir()}
     names.discard(outputs.LOCK)
-    assert not [n for n in names if n.startswith(".")], names  # no staging, no temporaries
+    assert not [n for n in names if n.rsplit("/")[-1].startswith(".")], names  # no staging,
+    # no temporaries
     if manifest is None:
         assert names <= {"manifest.json"}, names
         return None
@@ -675,3 +678,138 @@ def test_a_corrupt_checkpoint_is_refused_naming_the_file(tmp_path, kind, expecte
     message = str(info.value)
     assert message.startswith(str(path)) and expected in message, message
     assert "\n" not in message
+
+
+# --------------------------------------------------------------------------------------------
+# jaxauv calibrate: one committed set, resume that checks the files, signals
+
+CALIBRATION = textwrap.dedent(
+    """\
+    [[run]]
+    scenario = "a.toml"
+    mse = 30.0
+
+    [parameters.kp0]
+    bounds = [0.1, 5.0]
+
+    [montecarlo]
+    size = 2
+
+    [global]
+    candidates = 2
+    batch = 2
+    keep = 1
+
+    [gradient]
+    steps = 2
+    checkpoint_every = 1
+
+    [quick]
+    duration = 1.0
+    size = 2
+    candidates = 2
+    keep = 1
+    steps = 1
+    """
+)
+
+
+def _calibration(tmp_path, text: str = CALIBRATION) -> pathlib.Path:
+    (tmp_path / "a.toml").write_text(BASE)
+    path = tmp_path / "cal.toml"
+    path.write_text(text)
+    return path
+
+
+def test_calibrate_writes_one_set_and_resume_refuses_an_edited_scenario(tmp_path, capsys):
+    """calibrated.json, scenarios/a.toml, the checkpoint and the log are named in one manifest;
+    a resume after the run's scenario file changed is refused naming that file's run."""
+    path = _calibration(tmp_path)
+    out = tmp_path / "out"
+    code, _, err = _run_main(["calibrate", str(path), "--out", str(out), "--quick"], capsys)
+    assert code == 0, err
+    manifest = _assert_consistent(out)
+    assert manifest["command"] == "calibrate"
+    assert {"calibrated.json", "candidates.json", "scenarios/a.toml", "checkpoint.npz",
+            "log.csv", "fit.png", "loss.png"} <= set(manifest["files"])
+    (tmp_path / "a.toml").write_text(BASE.replace("name = \"fault\"", "name = \"edited\""))
+    code, _, err = _run_main(["calibrate", str(path), "--out", str(out), "--quick", "--resume"],
+                             capsys)
+    assert code == 2
+    _assert_one_line(err, "calibrate", str(out / "checkpoint.npz"),
+                     "different calibration", "a.scenario_digest differs")
+    assert _assert_consistent(out)["run"] == manifest["run"]  # the earlier set stands
+
+
+@pytest.mark.parametrize(("kind", "expected"), [("truncated", "not a checkpoint"),
+                                                ("nan", "non-finite values"),
+                                                ("state", "state.step is 99")])
+def test_calibrate_refuses_a_corrupt_checkpoint_naming_it(tmp_path, capsys, kind, expected):
+    from optimize import checkpoint as ckpt
+
+    path = _calibration(tmp_path)
+    out = tmp_path / "out"
+    assert _run_main(["calibrate", str(path), "--out", str(out), "--quick", "--no-plots"],
+                     capsys)[0] == 0
+    checkpoint = out / "checkpoint.npz"
+    if kind == "truncated":
+        checkpoint.write_bytes(checkpoint.read_bytes()[:100])
+    else:
+        import optax
+
+        d = 3  # kp0's three entries
+        template = {"z": np.zeros(d), "best_z": np.zeros(d),
+                    "opt_state": optax.adam(0.05).init(np.zeros(d))}
+        trees, meta = ckpt.load(checkpoint, template)
+        if kind == "nan":
+            trees["z"] = np.array([0.0, np.nan, 0.0])
+        else:
+            meta["state"]["step"] = 99
+        ckpt.save(checkpoint, trees, meta)
+    code, _, err = _run_main(["calibrate", str(path), "--out", str(out), "--quick", "--resume"],
+                             capsys)
+    assert code == 2
+    _assert_one_line(err, "calibrate", str(checkpoint), expected)
+
+
+def test_sigint_and_sigterm_end_calibrate_promptly_with_its_checkpoint_named(tmp_path):
+    """At a random moment: 130 / 143 within seconds, no traceback, and the checkpoint (if one
+    was written) named with the command that resumes it."""
+    long = CALIBRATION.replace("candidates = 2\nbatch = 2", "candidates = 100000\nbatch = 4")
+    path = _calibration(tmp_path, long.replace("duration = 1.0", "duration = 50.0"))
+    (tmp_path / "a.toml").write_text(BASE.replace("duration = 1.0", "duration = 50.0"))
+    rng = random.Random(6)
+    for sig, status in ((signal.SIGINT, 130), (signal.SIGTERM, 143)):
+        out = tmp_path / f"out-{status}"
+        argv = ["calibrate", str(path), "--out", str(out), "--no-plots"]
+        code, err, took = _interrupt(argv, sig, rng.uniform(3.0, 9.0))
+        assert "Traceback" not in err and "Segmentation" not in err, err
+        assert code in (status, -sig), err
+        assert took < EXIT_WITHIN_S, took
+        if code == status and (out / "checkpoint.npz").exists():
+            assert "kept; resume with: jaxauv calibrate" in err and "--resume" in err, err
+        assert _assert_consistent(out) is None  # no set committed by an interrupted run
+
+
+def test_a_set_may_hold_files_in_one_folder(tmp_path):
+    """FOLDER/NAME files are committed with the set, and dropped with it (the folder too)."""
+    with outputs.RunOutputs(tmp_path, "calibrate", {"run": 1}) as run:
+        run.write_text("scenarios/a.toml", "a = 1\n")
+        run.write_text("scenarios/b.toml", "b = 1\n")
+        run.write_text("calibrated.json", "{}\n")
+        run.commit()
+    assert set(_assert_consistent(tmp_path)["files"]) == {
+        "scenarios/a.toml", "scenarios/b.toml", "calibrated.json"}
+    with outputs.RunOutputs(tmp_path, "calibrate", {"run": 2}) as run:
+        run.write_text("scenarios/a.toml", "a = 2\n")
+        run.commit()
+    assert set(_assert_consistent(tmp_path)["files"]) == {"scenarios/a.toml"}
+    assert (tmp_path / "scenarios" / "a.toml").read_text() == "a = 2\n"
+    with outputs.RunOutputs(tmp_path, "calibrate", {"run": 3}) as run:
+        run.write_text("c.json", "{}\n")
+        run.commit()
+    assert not (tmp_path / "scenarios").exists()
+    with outputs.RunOutputs(tmp_path, "calibrate", {"run": 4}) as run:
+        for bad in ("a/b/c", "../a", ".hidden", "a/..", "", outputs.MANIFEST):
+            with pytest.raises(ValueError, match="not a file name of a run"):
+                run.path(bad)
