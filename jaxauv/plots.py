@@ -95,7 +95,9 @@ def _prepare(runs: Runs) -> list[_Run]:
     return [_Run(label, trajectory) for label, trajectory in runs]
 
 
-def _figure(width: float, height: float) -> Figure:
+def figure(width: float, height: float) -> Figure:
+    """An empty figure of ``width`` × ``height`` inches, constrained layout, on the Agg
+    canvas (no ``pyplot``, no display): the one figure helper of every drawing module."""
     fig = Figure(figsize=(width, height), layout="constrained")
     FigureCanvasAgg(fig)
     return fig
@@ -153,7 +155,7 @@ def _time_series(
     """Figure with one axis per ``(ylabel, run -> values)`` in ``series``, sharing t."""
     prepared = _prepare(runs)
     rows, cols = layout or (len(series), 1)
-    fig = _figure(7.5 if cols == 1 else 11.0, 1.9 * rows + 1.0)
+    fig = figure(7.5 if cols == 1 else 11.0, 1.9 * rows + 1.0)
     axes = fig.subplots(rows, cols, sharex=True, squeeze=False)
     flat = axes.T.ravel() if cols > 1 else axes.ravel()  # fill column by column
     colors = _colors(len(prepared))
@@ -202,7 +204,7 @@ def path_3d(runs: Runs, path, s_range: tuple[float, float] | None = None) -> Fig
     """
     prepared = _prepare(runs)
     ref = _reference(path, s_range, prepared)
-    fig = _figure(8.0, 6.5)
+    fig = figure(8.0, 6.5)
     ax = fig.add_subplot(projection="3d")
     ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], "k--", lw=1.2, label="reference path")
     for run, color in zip(prepared, _colors(len(prepared)), strict=True):
@@ -230,7 +232,7 @@ def path_xy(runs: Runs, path, s_range: tuple[float, float] | None = None) -> Fig
     """
     prepared = _prepare(runs)
     ref = _reference(path, s_range, prepared)
-    fig = _figure(7.0, 6.5)
+    fig = figure(7.0, 6.5)
     ax = fig.add_subplot()
     ax.plot(ref[:, 0], ref[:, 1], "k--", lw=1.2, label="reference path")
     for run, color in zip(prepared, _colors(len(prepared)), strict=True):
@@ -313,7 +315,7 @@ def gains(runs: Runs, windows: Windows = ()) -> Figure:
     fixed-gain PID draws flat lines. Runs without gains (backstepping) are left out.
     """
     prepared = _prepare(runs)
-    fig = _figure(12.0, 7.5)
+    fig = figure(12.0, 7.5)
     axes = fig.subplots(3, 3, sharex=True, squeeze=False)
     colors = _colors(len(prepared))
     span = _time_span(prepared)
