@@ -61,7 +61,7 @@ import jax
 import numpy as np
 
 PROG = "jaxauv"
-BUILTIN_COMMAND_MODULES = ("jaxauv.reproduce", "jaxauv.monte_carlo")
+BUILTIN_COMMAND_MODULES = ("jaxauv.monte_carlo",)
 ENTRY_POINT_GROUP = "jaxauv.commands"
 USAGE_ERROR = 2  # argparse's exit status for a usage error; used for every user mistake
 

@@ -1,10 +1,11 @@
 """``jaxauv reproduce``: the smoke run's outputs, and the committed full run's numbers.
 
-The quick run goes through ``jaxauv.cli.main`` in-process (as a user would call it) and is
-checked against the paper's printed Table 5, typed in here from the paper, not taken from
-``jaxauv.reproduce``. The committed ``experiments/results/tables.json`` is checked against a
-fresh computation of the numbers that do not depend on the run's horizon: Table 5 and the
-ellipse steady state of the full 200 s run.
+The quick run goes through ``jaxauv.cli.main`` in-process (as a user would call it, the command
+plugged in by the ``reproduction`` package's entry point) and is checked against the paper's
+printed Table 5, typed in here from the paper, not taken from ``reproduction.paper``. The
+committed ``experiments/results/tables.json`` is checked against a fresh computation of the
+numbers that do not depend on the run's horizon (Table 5 and the ellipse steady state of the
+full 200 s run), and the committed ``REPORT.md`` against the report rebuilt from it.
 """
 
 from __future__ import annotations
@@ -23,7 +24,12 @@ import sys
 import numpy as np
 import pytest
 
-from jaxauv import cli, outputs, reproduce
+import reproduction.cli
+import reproduction.figures
+import reproduction.report
+import reproduction.study
+import reproduction.tables
+from jaxauv import cli, outputs, plots
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[1]
 COMMITTED = REPO_ROOT / "experiments" / "results"
@@ -70,7 +76,7 @@ def quick_run(tmp_path_factory):
 def test_quick_run_writes_every_output(quick_run):
     status, out, stderr = quick_run
     assert status == 0, stderr
-    for name in reproduce.FIGURE_FILES:
+    for name in reproduction.figures.FIGURE_FILES:
         path = out / name
         assert path.is_file(), f"missing figure {name}"
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", f"{name} is not a PNG"
@@ -96,7 +102,7 @@ def test_quick_run_progress_and_total_time_on_stderr(quick_run):
     assert all(re.search(r" compile \d+\.\d s, run \d+\.\d s", line) for line in lines)
     assert all("  ETA " in line for line in lines[:-1]) and "ETA" not in lines[-1]
     # The figure stage has its own progress line, ending at every figure written.
-    n = len(reproduce.FIGURE_FILES)
+    n = len(reproduction.figures.FIGURE_FILES)
     figures = [line for line in stderr.splitlines() if line.startswith("reproduce: figures [")]
     assert figures[0].endswith(f" 0/{n} written") and f" {n}/{n} written " in figures[-1]
     assert "reproduce: total" in stderr.splitlines()[-1]
@@ -130,7 +136,7 @@ def test_quick_run_reports_divergence_as_divergence(quick_run):
         assert pid2["diverged"] is True
         assert pid2["mse"] is None and pid2["mae"] is None
         assert 5.0 < pid2["diverged_at_s"] < 20.0
-        assert tables[table]["fit_L"]["previous"] >= 2 * reproduce.DIVERGED_TERM
+        assert tables[table]["fit_L"]["previous"] >= 2 * reproduction.tables.DIVERGED_TERM
     report = (out / "REPORT.md").read_text(encoding="utf-8")
     assert "**diverged** at t = " in report
 
@@ -154,7 +160,7 @@ def test_committed_tables_match_a_fresh_computation():
     assert committed["meta"]["durations_s"] == {"tanh": 450.0, "ellipse": 200.0}
 
     # Table 5 is pure fuzzy inference: it must agree to rounding.
-    fresh = reproduce.table5()
+    fresh = reproduction.tables.table5()
     for name, variant in fresh.items():
         np.testing.assert_allclose(
             committed["table5"]["variants"][name]["ours"],
@@ -167,19 +173,76 @@ def test_committed_tables_match_a_fresh_computation():
     # The steady state: the committed number comes from a vmapped batch, the fresh one from a
     # single run; they differ only in floating-point evaluation order, which a converging loop
     # does not amplify. 1e-6 relative is far below the paper's printed digits.
-    steady = reproduce.ellipse_steady_state()
+    steady = reproduction.study.ellipse_steady_state()
     assert steady["window_s"] == committed["steady_state"]["window_s"]
     for k, v in steady["mean"].items():
         assert committed["steady_state"]["mean"][k] == pytest.approx(v, rel=1e-6, abs=1e-9), k
     # With the previous defaults (SPEC §8's gains) it is the paper's §4.2 steady state to its
     # printed digits (v, r, U) / within 0.5 % (τr, which SPEC §8 also puts at about -1008); the
     # calibrated defaults were fitted to Tables 7/8 only, and REPORT.md lists the claim for them.
-    mean = reproduce.ellipse_steady_state("previous")["mean"]
+    mean = reproduction.study.ellipse_steady_state("previous")["mean"]
     assert round(mean["v"], 2) == -0.52
     assert round(mean["r"], 2) == 0.03
     assert round(mean["U"], 1) == 2.0
     assert mean["tau_r"] == pytest.approx(-1007.0, rel=5e-3)
     assert mean["u"] < mean["U"]
+
+
+@pytest.mark.skipif(not (COMMITTED / "REPORT.md").is_file(), reason="no committed full run")
+def test_the_committed_report_is_rebuilt_from_the_committed_tables():
+    """REPORT.md is a function of tables.json and the studies committed beside it (the
+    robustness and calibration folders): rebuilt, it is the committed file to the byte, so a
+    change of the template or of a table function that changes the report shows here."""
+    committed = json.loads((COMMITTED / "tables.json").read_text(encoding="utf-8"))
+    rebuilt = reproduction.report.render_report(committed, COMMITTED)
+    expected = (COMMITTED / "REPORT.md").read_text(encoding="utf-8")
+    assert rebuilt.splitlines() == expected.splitlines()  # a readable diff on failure
+    assert rebuilt == expected
+    # The studies come from the folder given, not from where the report goes: without them
+    # the Monte Carlo claims and the calibration section are left out, nothing else.
+    alone = reproduction.report.render_report(committed, None)
+    assert "## Calibration of the unprinted settings" in rebuilt
+    assert "## Calibration of the unprinted settings" not in alone
+    assert "Monte Carlo study (n = " in rebuilt and "Monte Carlo study (n = " not in alone
+    assert alone.split("## Every claim of the paper")[0] == rebuilt.split("## Every claim")[0]
+
+
+def test_fill_leaves_out_an_absent_block_with_its_blank_line():
+    fill = reproduction.report.fill
+    template = "# ${title}\n\n${note}\n\ntext ${n} s.${tail}\n\n${rows}\n"
+    blocks = {"title": "T", "note": None, "n": "3", "tail": "", "rows": "| a |\n| b |"}
+    assert fill(template, blocks) == "# T\n\ntext 3 s.\n\n| a |\n| b |\n"
+    assert fill(template, blocks | {"note": "> quick"}) == (
+        "# T\n\n> quick\n\ntext 3 s.\n\n| a |\n| b |\n"
+    )
+    with pytest.raises(ValueError, match="tail is absent but shares its line"):
+        fill(template, blocks | {"tail": None})
+    with pytest.raises(KeyError, match="rows"):
+        fill(template, {k: v for k, v in blocks.items() if k != "rows"})
+    with pytest.raises(KeyError, match="unused"):
+        fill(template, blocks | {"unused": "x"})
+
+
+def test_the_command_is_plugged_in_and_the_core_never_imports_the_package():
+    """``jaxauv reproduce`` comes from the ``jaxauv.commands`` entry point, as ``tune`` does;
+    importing every module of ``jaxauv`` loads neither ``reproduction`` nor ``optimize``."""
+    assert not any("reproduce" in m for m in cli.BUILTIN_COMMAND_MODULES)
+    parser = cli.build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    assert sub.choices["reproduce"].get_default("func") is reproduction.cli.run_command
+    options = {o for a in sub.choices["reproduce"]._actions for o in a.option_strings}
+    assert {"--out", "--quick"} <= options
+    code = (
+        "import importlib, pkgutil, sys, jaxauv\n"
+        "for m in pkgutil.iter_modules(jaxauv.__path__):\n"
+        "    importlib.import_module('jaxauv.' + m.name)\n"
+        "print(sorted({k.split('.')[0] for k in sys.modules} & {'reproduction', 'optimize'}))\n"
+    )
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[]"
 
 
 @pytest.mark.slow  # the whole quick study, once for these tests
@@ -188,7 +251,7 @@ def test_quick_run_commits_a_manifest_of_every_file(quick_run):
     assert status == 0, stderr
     manifest = outputs.read_manifest(out)
     assert manifest["command"] == "reproduce" and manifest["settings"] == {"quick": True}
-    assert set(manifest["files"]) == set(reproduce.run_files())
+    assert set(manifest["files"]) == set(reproduction.cli.run_files())
     for name, entry in manifest["files"].items():
         assert _digest(out / name) == entry["sha256"], name
     assert not [p.name for p in out.iterdir() if p.name.startswith(".") and p.name != outputs.LOCK]
@@ -208,34 +271,34 @@ def _digest(path: pathlib.Path) -> str:
 
 def install_tiny_study(set_attr, label: str = "run") -> None:
     """Replace the study, the tables, the figures' content and the report's text with tiny
-    stand-ins that go through reproduce's own writing code; ``set_attr`` is
+    stand-ins that go through the command's own writing code; ``set_attr`` is
     ``monkeypatch.setattr`` (or ``setattr`` in a child process)."""
 
-    def fake_figures(study, tables, out, log=None, stream=None):
-        for i, name in enumerate(reproduce.FIGURE_FILES):
-            fig = reproduce._figure(1.0, 1.0)
+    def fake_figures(results, content, out, log=None, stream=None):
+        for i, name in enumerate(reproduction.figures.FIGURE_FILES):
+            fig = plots.figure(1.0, 1.0)
             fig.suptitle(f"{label} {i}")
-            reproduce._save(fig, out, name)
+            reproduction.figures.save(fig, out, name)
             if os.environ.get(_KILL) == "figure":
                 os.kill(os.getpid(), signal.SIGKILL)
 
-    def fake_report(tables, out):
-        # As write_report does: the studies beside the report are read from the folder it
-        # writes into, and REPORT.md is written there.
-        seen = sorted(reproduce.robustness_results(out))
-        path = out / "REPORT.md"
-        path.write_text(f"# {label}\nrobustness: {seen}\n", encoding="utf-8")
+    def fake_render(content, studies):
+        # As render_report does: the studies are read from the folder it is given (the output
+        # directory, where they are committed beside the report).
+        seen = sorted(reproduction.report.robustness_results(studies))
         if os.environ.get(_KILL) == "report":
             os.kill(os.getpid(), signal.SIGKILL)
         if os.environ.get(_KILL) == "full-disk":
             raise OSError(errno.ENOSPC, "No space left on device")
-        return path
+        return f"# {label}\nrobustness: {seen}\n"
 
-    set_attr(reproduce, "FIGURE_FILES", TINY_FIGURES)
-    set_attr(reproduce, "run_study", lambda quick, log=None: None)
-    set_attr(reproduce, "build_tables", lambda study: {"meta": {"mode": "quick"}, "run": label})
-    set_attr(reproduce, "write_figures", fake_figures)
-    set_attr(reproduce, "write_report", fake_report)
+    set_attr(reproduction.figures, "FIGURE_FILES", TINY_FIGURES)
+    set_attr(reproduction.study, "run_study", lambda quick, log=None: None)
+    set_attr(
+        reproduction.tables, "build_tables", lambda study: {"meta": {"mode": "quick"}, "run": label}
+    )
+    set_attr(reproduction.figures, "write_figures", fake_figures)
+    set_attr(reproduction.report, "render_report", fake_render)
 
 
 def _studies_beside(out: pathlib.Path) -> dict[str, str]:
@@ -282,12 +345,12 @@ def test_reproduce_commits_one_set_and_leaves_the_studies_beside_it(tmp_path, mo
     beside = _studies_beside(out)
     (out / "REPORT.md").write_text("a report of no run\n")  # replaced: it is one of the set's
     install_tiny_study(monkeypatch.setattr, "first")
-    reproduce.reproduce(out, quick=True)
+    reproduction.cli.reproduce(out, quick=True)
     first = _assert_one_set(out, "first", beside)
-    assert set(first["files"]) == set(reproduce.run_files())
+    assert set(first["files"]) == set(reproduction.cli.run_files())
     install_tiny_study(monkeypatch.setattr, "second")
-    monkeypatch.setattr(reproduce, "FIGURE_FILES", TINY_FIGURES[:1])  # one figure fewer
-    reproduce.reproduce(out, quick=True)
+    monkeypatch.setattr(reproduction.figures, "FIGURE_FILES", TINY_FIGURES[:1])  # one figure fewer
+    reproduction.cli.reproduce(out, quick=True)
     manifest = outputs.read_manifest(out)
     assert manifest["run"] != first["run"] and set(manifest["files"]) == {
         "REPORT.md", "tables.json", "fig_a.png"
@@ -300,7 +363,7 @@ def test_reproduce_commits_one_set_and_leaves_the_studies_beside_it(tmp_path, mo
         run.write_text("metrics.json", "{}")
         run.commit()
     with pytest.raises(cli.CommandError, match="holds the outputs of `jaxauv simulate`"):
-        reproduce.reproduce(tmp_path / "sim", quick=True)
+        reproduction.cli.reproduce(tmp_path / "sim", quick=True)
 
 
 def test_a_failed_or_interrupted_reproduce_write_keeps_the_previous_set(tmp_path, monkeypatch):
@@ -308,13 +371,13 @@ def test_a_failed_or_interrupted_reproduce_write_keeps_the_previous_set(tmp_path
     out.mkdir()
     beside = _studies_beside(out)
     install_tiny_study(monkeypatch.setattr, "first")
-    reproduce.reproduce(out, quick=True)
+    reproduction.cli.reproduce(out, quick=True)
     first = _assert_one_set(out, "first", beside)
 
     install_tiny_study(monkeypatch.setattr, "second")
     monkeypatch.setenv(_KILL, "full-disk")  # the report cannot be written
     with pytest.raises(cli.OutputFailure, match="No space left on device; .* keeps the outputs"):
-        reproduce.reproduce(out, quick=True)
+        reproduction.cli.reproduce(out, quick=True)
     assert _assert_one_set(out, "first", beside)["run"] == first["run"]
 
     monkeypatch.delenv(_KILL)
@@ -322,9 +385,9 @@ def test_a_failed_or_interrupted_reproduce_write_keeps_the_previous_set(tmp_path
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(reproduce, "write_report", interrupted)
+    monkeypatch.setattr(reproduction.report, "render_report", interrupted)
     with pytest.raises(KeyboardInterrupt):
-        reproduce.reproduce(out, quick=True)
+        reproduction.cli.reproduce(out, quick=True)
     assert _assert_one_set(out, "first", beside)["run"] == first["run"]
 
 
@@ -332,17 +395,17 @@ _CHILD = """
 import os, sys
 sys.path.insert(0, {tests!r})
 import test_reproduce
-from jaxauv import reproduce
+import reproduction.cli
 test_reproduce.install_tiny_study(setattr, sys.argv[2])
-reproduce.reproduce(sys.argv[1], quick=True)
+reproduction.cli.reproduce(sys.argv[1], quick=True)
 """
 
 
 @pytest.mark.parametrize("stage", ["figure", "report"])
 def test_kill_9_during_a_reproduce_write_keeps_the_previous_set(tmp_path, stage):
-    """A real SIGKILL while a figure is staged, or while the report is written with the studies
-    linked into the staging folder: the next start finds the earlier set whole and the studies
-    beside it untouched (the links are removed, never followed)."""
+    """A real SIGKILL while a figure is staged, or while the report is rendered from the studies
+    beside the output: the next start finds the earlier set whole and the studies beside it
+    untouched."""
     out = tmp_path / "results"
     out.mkdir()
     beside = _studies_beside(out)
