@@ -227,11 +227,11 @@ def test_the_command_is_plugged_in_and_the_core_never_imports_the_package():
     """``jaxauv reproduce`` comes from the ``jaxauv.commands`` entry point, as ``tune`` does;
     importing every module of ``jaxauv`` loads neither ``reproduction`` nor ``optimize``."""
     assert not any("reproduce" in m for m in cli.BUILTIN_COMMAND_MODULES)
-    parser = cli.build_parser()
-    sub = next(a for a in parser._actions if a.dest == "command")
-    assert sub.choices["reproduce"].get_default("func") is reproduction.cli.run_command
-    options = {o for a in sub.choices["reproduce"]._actions for o in a.option_strings}
-    assert {"--out", "--quick"} <= options
+    args = cli.build_parser().parse_args(["reproduce", "--out", "somewhere", "--quick"])
+    assert args.func is reproduction.cli.run_command
+    assert (args.out, args.quick) == ("somewhere", True)
+    default = cli.build_parser().parse_args(["reproduce"])
+    assert (default.out, default.quick) == ("results/paper", False)
     code = (
         "import importlib, pkgutil, sys, jaxauv\n"
         "for m in pkgutil.iter_modules(jaxauv.__path__):\n"
