@@ -220,11 +220,12 @@ def _member_metrics(leaves, scenario, checkpoint=False):
     return s.mse, s.mae, s.status.diverged
 
 
-@jax.jit
-def _population_metrics(leaves, batch):
-    """(mse, mae, diverged), each (P, B), of P leaf sets (leading axis) on a batch (B)."""
+@functools.partial(jax.jit, static_argnames="size")
+def _population_metrics(leaves, batch, size: int):
+    """(mse, mae, diverged), each (P, B), of P = ``size`` leaf sets (leading axis) on a batch
+    (B); a run none of whose leaves is fitted (``leaves`` empty) gives P equal rows."""
     member = jax.vmap(_member_metrics, in_axes=(None, 0))
-    return jax.vmap(member, in_axes=(0, None))(leaves, batch)
+    return jax.vmap(member, in_axes=(0, None), axis_size=size)(leaves, batch)
 
 
 def _one(scenario: Scenario) -> Scenario:
@@ -257,7 +258,8 @@ def evaluate(problem: Problem, units: np.ndarray, t: int, robust: bool = True,
     for r in range(len(problem.spec.runs)):
         leaves = problem.run_leaves(values, r)
         batch = problem.members(t, r) if robust else _one(problem.nominal[t, r])
-        out.append(tuple(np.asarray(x)[:n] for x in _population_metrics(leaves, batch)))
+        metrics = _population_metrics(leaves, batch, len(units))
+        out.append(tuple(np.asarray(x)[:n] for x in metrics))
     return out
 
 

@@ -8,6 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from jaxauv import summarize as jaxauv_summary
 from jaxauv.cli import main
 from jaxauv.scenario import paper_config
 from jaxauv.scenario_file import load_scenario, save_scenario
@@ -245,3 +246,19 @@ size = 0
     calibrated = load_scenario(tmp_path / "calibrated.toml")
     assert calibrated.n_samples == 10
     np.testing.assert_allclose(calibrated.controller.system.input_centres, centres, rtol=1e-15)
+
+
+def test_a_run_none_of_whose_leaves_is_fitted_is_scored_as_it_is(tmp_path):
+    """A backstepping run beside a PID run whose kp0 alone is fitted: every candidate gets the
+    backstepping run's own nominal metrics (no leaf of it to batch over)."""
+    _scenarios(tmp_path, (("tanh", "pid1"), ("tanh", "bs2")))
+    text = BASE.replace('scenario = "tanh_pid2.toml"', 'scenario = "tanh_bs2.toml"')
+    text = text.replace("[parameters.kd0]\nbounds = [0.05, 5.0]\n", "")
+    problem = cal.make_problem(load_calibration(_write(tmp_path, text)))
+    units = np.array([[0.2, 0.4, 0.6], [0.7, 0.5, 0.3]])
+    (mse_pid, _, _), (mse_bs, mae_bs, bad_bs) = cal.evaluate(problem, units, 0, robust=False)
+    assert mse_pid[0, 0] != mse_pid[1, 0]  # the PID run sees its kp0
+    alone = jaxauv_summary(load_scenario(tmp_path / "tanh_bs2.toml"))
+    np.testing.assert_allclose(mse_bs[:, 0], alone.mse, rtol=1e-12)  # equal rows, unchanged
+    np.testing.assert_allclose(mae_bs[:, 0], alone.mae, rtol=1e-12)
+    assert not bad_bs.any()
