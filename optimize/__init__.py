@@ -3,13 +3,16 @@
 Tunes what the paper tuned by hand — initial gains, fuzzy input/output scales, membership
 functions, rule consequents, guidance gains — by gradients through the whole closed loop,
 on batches of Monte Carlo realisations, with held-out validation, atomic checkpoints and
-exact resume; and a derivative-free baseline at the same simulation budget. Depends on
+exact resume; and derivative-free baselines (an evolution strategy, random search, evosax's
+CMA-ES, separable CMA-ES, SNES and OpenAI-ES) on the same objective and budget. Depends on
 ``jaxauv``; ``jaxauv`` never imports it. The public API is what this module re-exports.
 """
 
 from optimize.calibrate import CalibrationResult as CalibrationResult
 from optimize.calibration_file import load_calibration as load_calibration
+from optimize.derivative_free import METHODS as METHODS
 from optimize.derivative_free import evolution_strategy as evolution_strategy
+from optimize.derivative_free import tune_derivative_free as tune_derivative_free
 from optimize.evaluation import held_out as held_out
 from optimize.evaluation import paired_ratio as paired_ratio
 from optimize.evaluation import statistics as statistics

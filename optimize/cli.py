@@ -1,4 +1,4 @@
-"""``jaxauv tune SCENARIO.toml --targets … --steps N --out DIR [--resume]``.
+"""``jaxauv tune SCENARIO.toml --targets … --steps N --out DIR [--method M] [--resume]``.
 
 Plugged into the ``jaxauv`` command line through the ``jaxauv.commands`` entry point
 (``pyproject.toml``), so ``jaxauv`` never imports this package. Writes into ``DIR``:
@@ -6,9 +6,10 @@ Plugged into the ``jaxauv`` command line through the ``jaxauv.commands`` entry p
 - ``tuned.toml``: the scenario file with the best-validation tuned values (loadable by
   ``jaxauv simulate``);
 - ``log.csv``: one row per step (training loss, failures, gradient norm; validation loss,
-  MSE, MAE and failure rate every k steps; realisation runs; elapsed time);
-- ``checkpoint.npz``: parameters, optimizer state, key and log, rewritten atomically every k
-  steps (``--resume`` continues from it);
+  MSE, MAE and failure rate every k steps; realisation runs; elapsed time); for a
+  derivative-free ``--method`` one row per generation, with its step size and population loss;
+- ``checkpoint.npz``: parameters, optimizer (or search method's) state, key and log, rewritten
+  atomically every k steps (``--resume`` continues from it);
 - ``summary.json``: validation metrics before and after, best step, settings;
 - ``loss.png``, ``membership.png``, ``surfaces.png`` (fuzzy PID only), ``mc_histogram.png``.
 
@@ -29,9 +30,15 @@ from jaxauv.cli import CommandError, load_config_file
 from jaxauv.controllers import FuzzyPIDController
 from jaxauv.fuzzy import DEFUZZ_METHODS
 from jaxauv.scenario import build_scenario
+from optimize.derivative_free import BASELINES_HINT, EVOSAX_METHODS
+from optimize.derivative_free import METHODS as DF_METHODS
 from optimize.targets import GROUPS, RULE_MODES
 
 FIGURES = ("loss", "membership", "surfaces", "mc_histogram")
+METHODS = ("gradient", *DF_METHODS)
+LEARNING_RATE, POPULATION, SIGMA = 0.05, 8, 0.1  # defaults of --lr, --population, --sigma
+GRADIENT_ONLY = {"lr": "--lr", "segment": "--segment", "no_checkpoint": "--no-checkpoint"}
+SEARCH_ONLY = {"population": "--population", "sigma": "--sigma"}
 
 
 class _DefaultsHelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
@@ -49,11 +56,13 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "tune",
         help="tune gains, scales, membership functions and rules by gradients through the loop",
-        description="Tune a scenario's controller by gradient descent on a Monte Carlo "
-        "objective (mean MSE over training realisations), validating on unseen realisations "
-        "every k steps; writes tuned.toml, log.csv, checkpoint.npz, summary.json and figures. "
-        "A step runs the batch forward and backward; the time of the first step, printed "
-        "after it, gives an estimate of the whole run.",
+        description="Tune a scenario's controller by gradient descent (or a derivative-free "
+        "--method) on a Monte Carlo objective (mean MSE over training realisations), "
+        "validating on unseen realisations every k steps; writes tuned.toml, log.csv, "
+        "checkpoint.npz, summary.json and figures. A step runs the batch forward and "
+        "backward (a derivative-free generation: --population candidates forward on the "
+        "batch); the time of the first step, printed after it, gives an estimate of the whole "
+        "run.",
         formatter_class=_DefaultsHelpFormatter,
     )
     p.add_argument("scenario", metavar="SCENARIO", help="scenario file to tune, or a shipped "
@@ -61,16 +70,30 @@ def register(subparsers) -> None:
     p.add_argument("--targets", default="gains", metavar="LIST",
                    help=f"comma-separated groups ({', '.join(GROUPS)}) or leaves (kp0, "
                    "output_scale, input_centres, delta_y, ...; per channel: kp0.psi)")
+    p.add_argument("--method", choices=METHODS, default="gradient",
+                   help="gradient descent, or a derivative-free search: the CSA evolution "
+                   "strategy (csa), random search around the input (random), or evosax's "
+                   "CMA-ES, separable CMA-ES, SNES, OpenAI-ES (cmaes, sep_cmaes, snes, openes: "
+                   f'{BASELINES_HINT})')
     p.add_argument("--steps", type=int, default=100, metavar="N",
-                   help="optimizer steps (0: validate the input only)")
+                   help="optimizer steps, or generations of a derivative-free --method "
+                   "(0: validate the input only)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
     p.add_argument("--resume", action="store_true",
                    help="continue the run checkpointed in DIR (same settings; --steps may grow)")
     p.add_argument("--batch", type=int, default=16, metavar="B",
-                   help="training realisations per step")
-    p.add_argument("--lr", type=float, default=0.05,
-                   help="Adam learning rate on the raw (mostly log-scale) parameters: roughly "
-                   "the relative change of a gain per step")
+                   help="training realisations per step (a generation's candidates share them)")
+    p.add_argument("--lr", type=float,
+                   help="--method gradient: Adam learning rate on the raw (mostly log-scale) "
+                   "parameters, roughly the relative change of a gain per step "
+                   f"(default: {LEARNING_RATE})")
+    p.add_argument("--population", type=int, metavar="P",
+                   help="derivative-free --method: candidates per generation, >= 2 (even for "
+                   f"openes); a generation runs P x B realisations (default: {POPULATION})")
+    p.add_argument("--sigma", type=float, metavar="S",
+                   help="derivative-free --method: initial step size in raw units, 0.1 being "
+                   "about a 10 %% change of a gain; fixed for random and openes "
+                   f"(default: {SIGMA})")
     p.add_argument("--seed", type=int,
                    help="PRNG seed (default: the scenario's [montecarlo] seed, else 0)")
     p.add_argument("--train-duration", type=float, metavar="S",
@@ -105,17 +128,42 @@ def register(subparsers) -> None:
                    help="loss of a diverged realisation; the progress line shows it apart "
                    "from the MSE")
     p.add_argument("--segment", type=int, metavar="L",
-                   help="truncate the gradient every L samples (default: the full gradient)")
+                   help="--method gradient: truncate the gradient every L samples (default: "
+                   "the full gradient)")
     p.add_argument("--no-checkpoint", action="store_true",
-                   help="do not rematerialise samples in the backward pass (more memory)")
+                   help="--method gradient: do not rematerialise samples in the backward pass "
+                   "(more memory)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.set_defaults(func=run)
+
+
+def _check_method_flags(args: argparse.Namespace) -> None:
+    """Refuse the flags of the other kind of method, then fill in the defaults of this one's."""
+    gradient = args.method == "gradient"
+    for name, flag in (SEARCH_ONLY if gradient else GRADIENT_ONLY).items():
+        if getattr(args, name) not in (None, False):
+            takes = ("--lr, --segment and --no-checkpoint" if gradient else
+                     "--population and --sigma")
+            raise CommandError(f"{flag} does not apply to --method {args.method}; it takes "
+                               f"{takes}")
+    if gradient:
+        args.lr = LEARNING_RATE if args.lr is None else args.lr
+        return
+    args.population = POPULATION if args.population is None else args.population
+    args.sigma = SIGMA if args.sigma is None else args.sigma
+    if args.method in EVOSAX_METHODS:
+        try:
+            import evosax  # noqa: F401
+        except ImportError:
+            raise CommandError(f"--method {args.method} needs evosax, which is not installed: "
+                               f"{BASELINES_HINT}") from None
 
 
 def _check_arguments(args: argparse.Namespace) -> None:
     from jaxauv.uncertainty import MAX_N, MAX_SEED
     from optimize.training import MAX_STEPS
 
+    _check_method_flags(args)
     counts = {"--steps": (args.steps, 0, MAX_STEPS), "--batch": (args.batch, 1, MAX_N),
               "--validation-size": (args.validation_size, 1, MAX_N),
               "--validate-every": (args.validate_every, 1, MAX_STEPS)}
@@ -123,10 +171,15 @@ def _check_arguments(args: argparse.Namespace) -> None:
         counts["--seed"] = (args.seed, 0, MAX_SEED)
     if args.segment is not None:
         counts["--segment"] = (args.segment, 1, MAX_STEPS)
+    if args.population is not None:
+        counts["--population"] = (args.population, 2, MAX_N)
     for name, (value, lo, hi) in counts.items():
         if not lo <= value <= hi:
             raise CommandError(f"{name} is {value!r}; expected an integer in {lo} ... {hi}")
-    for name in ("lr", "train_duration", "validation_duration"):
+    if args.method == "openes" and args.population % 2:
+        raise CommandError(f"--population is {args.population}; expected an even number for "
+                           "--method openes (its candidates come in mirrored pairs)")
+    for name in ("lr", "sigma", "train_duration", "validation_duration"):
         value = getattr(args, name)
         if value is not None and not (math.isfinite(value) and value > 0):
             flag = "--" + name.replace("_", "-")
@@ -211,18 +264,29 @@ def _tune_and_write(args, config, scenario, out, run_outputs, output_failure) ->
             mse=args.mse, mae=args.mae, control_effort=args.effort, cvar_fraction=args.cvar,
             cvar_weight=args.cvar_weight, divergence_penalty=args.penalty,
         )
-        result = optimize.tune(
-            scenario, args.targets, objective, optimize.default_optimizer(args.lr), seed,
-            steps=args.steps, batch_size=args.batch,
+        common = dict(
             uncertainty=spec_from_table(montecarlo, scenario),
             train_duration=args.train_duration, validation_duration=args.validation_duration,
             validation_size=args.validation_size, validation_every=args.validate_every,
-            defuzz=defuzz, rules=args.rules, checkpoint=not args.no_checkpoint,
-            segment=args.segment, out=out, resume=args.resume, progress=True,
+            defuzz=defuzz, rules=args.rules, out=out, resume=args.resume, progress=True,
         )
+        if args.method == "gradient":
+            result = optimize.tune(
+                scenario, args.targets, objective, optimize.default_optimizer(args.lr), seed,
+                steps=args.steps, batch_size=args.batch, checkpoint=not args.no_checkpoint,
+                segment=args.segment, **common,
+            )
+        else:
+            result = optimize.tune_derivative_free(
+                scenario, args.targets, objective, seed, method=args.method,
+                generations=args.steps, population=args.population, batch_size=args.batch,
+                sigma=args.sigma, **common,
+            )
     except ValueError as err:
         message = str(err)
-        for name, flag in (("validation_size", "--validation-size"), ("batch_size", "--batch")):
+        for name, flag in (("validation_size", "--validation-size"), ("batch_size", "--batch"),
+                           ("generations", "--steps"), ("population x batch_size",
+                                                        "--population x --batch")):
             if message.startswith(f"{name} is"):  # the Python name, as the user wrote the flag
                 message = message.replace(name, flag)
         raise CommandError(message) from None
@@ -237,8 +301,11 @@ def _tune_and_write(args, config, scenario, out, run_outputs, output_failure) ->
     # No step beat the input: write the input's own values (not a decode of their encoding).
     values = result.values() if improved else {}
     tuned_defuzz_written = tuned_defuzz if defuzz is not None and improved else None
+    method = "" if args.method == "gradient" else (
+        f" --method {args.method} --population {args.population} --sigma {args.sigma}")
     header = (
-        f"Tuned by `jaxauv tune {args.scenario} --targets {args.targets} --steps {args.steps}`"
+        f"Tuned by `jaxauv tune {args.scenario} --targets {args.targets} --steps {args.steps}"
+        f"{method}`"
         + ("" if improved else "\nno improvement: the values are the input's")
         + f"\nbest validation step {result.best_step}: validation loss "
         f"{before['val_loss']:.6g} -> {after['val_loss']:.6g}, MSE {before['val_mse']:.6g} -> "
@@ -249,6 +316,7 @@ def _tune_and_write(args, config, scenario, out, run_outputs, output_failure) ->
         "scenario": str(args.scenario),
         "targets": {k: v for k, v in result.setup.targets.items()},
         "tuned_entries": optimize.targets.count(result.setup.mask),
+        "method": args.method,
         "steps": args.steps,
         "batch": args.batch,
         "best_step": result.best_step,
@@ -259,6 +327,9 @@ def _tune_and_write(args, config, scenario, out, run_outputs, output_failure) ->
         "defuzz": tuned_defuzz,
         "seed": seed,
     }
+    if args.method != "gradient":
+        summary |= {"population": args.population, "sigma": args.sigma,
+                    "realisation_runs": result.log[-1]["realisation_runs"]}
     try:
         optimize.save_tuned(config, values, run_outputs.path("tuned.toml"),
                             defuzz=tuned_defuzz_written, header=header)
@@ -275,8 +346,9 @@ def _tune_and_write(args, config, scenario, out, run_outputs, output_failure) ->
         print(f"tuned {args.targets} of {scenario.name}: best validation step "
               f"{result.best_step}")
     else:
+        knob = "--lr" if args.method == "gradient" else "--sigma or --population"
         print(f"no improvement: tuned.toml equals the input (no step of {args.steps} beat "
-              f"the input's validation loss; try more --steps or another --lr)")
+              f"the input's validation loss; try more --steps or another {knob})")
     print(f"  validation loss {_loss_text(before)} -> {_loss_text(after)}")
     print(f"  MSE {before['val_mse']:.4g} -> {after['val_mse']:.4g} m^2   failures "
           f"{before['val_failure_rate']:.1%} -> {after['val_failure_rate']:.1%}")
@@ -301,7 +373,7 @@ def write_figures(out, result) -> list[pathlib.Path]:
 
     paths = []
     figures = {
-        "loss": lambda: plots.loss_curves({"gradient": result.log}),
+        "loss": lambda: plots.loss_curves({result.method: result.log}),
         "mc_histogram": lambda: plots.mse_histograms(
             {"before": result.validation_before, "after": result.validation_best},
             title="Validation MSE before and after tuning",

@@ -1,40 +1,97 @@
-"""A derivative-free baseline: a (μ/μ_w, λ) evolution strategy with cumulative step-size
-adaptation (CSA), over the same targets and raw parameters as ``tune``.
+"""Derivative-free tuning over the same targets, raw parameters, realisations and validation
+as ``tune``: a hand-written CSA evolution strategy, random search, and evosax's CMA-ES,
+separable CMA-ES, SNES and OpenAI-ES.
 
-This is CMA-ES without the covariance update (Hansen, *The CMA Evolution Strategy: A
-Tutorial*, 2016, eqs. 41–44 with C = I), which suits the hundreds of raw parameters a rule
-base has: the covariance would need far more generations than the budget allows. Each
-generation draws λ candidates m + σ·z, runs every one on the same M fresh training
-realisations (common random numbers make the ranking less noisy), and moves the mean to the
-weighted mean of the best μ. Diverged runs count as the objective's penalty, which the ES,
-unlike the gradient, sees directly.
+Every method is an ask/tell search on the vector of tuned raw entries (``optimize.targets``:
+logarithms of gains and scales, unconstrained encodings of centres, widths and rules, so any
+candidate is a valid controller). A generation asks for P candidates, runs every one on the
+same B fresh training realisations (training batch g is realisations g·B … (g+1)·B − 1 of the
+training stream, as the gradient's step g; common random numbers make the ranking less noisy),
+and tells the method their objective values. A diverged realisation counts as the objective's
+penalty, which a derivative-free method, unlike the gradient, sees directly.
 
-The budget is counted in simulated realisation runs of the training horizon, as ``tune``'s
-``steps × batch_size``, so the two can be compared at equal simulation.
+Every ``validation_every`` generations (and before the first) the method's current point is
+validated on the fixed unseen realisations of ``tune``'s validation stream and the best kept;
+then the method's state, the best point and the log are written atomically to
+``out/checkpoint.npz``, so a resumed run continues bit for bit. The budget is counted in
+simulated training realisation runs, P·B per generation, as ``tune``'s B per step.
+
+The methods (``METHODS``):
+
+- ``csa``: a (μ/μ_w, λ) evolution strategy with cumulative step-size adaptation (Hansen, *The
+  CMA Evolution Strategy: A Tutorial*, 2016, eqs. 41–44 with C = I): CMA-ES without the
+  covariance update, which suits the hundreds of raw parameters a rule base has; its current
+  point is the mean.
+- ``random``: candidates drawn around the initial point, x₀ + σ·z, every generation afresh; its
+  current point is the generation's best candidate on its training batch.
+- ``cmaes``, ``sep_cmaes``, ``snes``, ``openes``: ``evosax.algorithms.CMA_ES``, ``Sep_CMA_ES``,
+  ``SNES`` and ``Open_ES`` (the optional ``baselines`` dependency), with evosax's default
+  hyper-parameters except the initial step size σ; OpenAI-ES (whose σ stays fixed) moves its
+  mean with Adam at ``OPENES_LEARNING_RATE``. Their current point is the distribution's mean.
 """
 
 from __future__ import annotations
 
+import functools
 import math
+import pathlib
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxauv.progress import CompileTimer
+from jaxauv import outputs
+from jaxauv.progress import CompileTimer, duration, significant
 from jaxauv.scenario import Scenario
-from jaxauv.uncertainty import UncertaintySpec
+from jaxauv.uncertainty import MAX_N, UncertaintySpec
+from optimize import checkpoint as ckpt
 from optimize.objective import Objective, population_losses
 from optimize.targets import combine, count, partition
 from optimize.training import (
+    CHECKPOINT_FILE,
+    LOG_FIELDS,
+    LOG_FILE,
+    MAX_STEPS,
     TuneResult,
+    _check_counts,
+    _check_fingerprint,
+    _checked_state,
+    _fields,
+    _note,
     _progress,
+    _validation_template,
+    _validations,
+    check_batch_memory,
     make_setup,
+    penalty_part,
+    stream_key,
     validate,
     validation_row,
+    write_log,
 )
+
+EVOSAX_METHODS = {"cmaes": "CMA_ES", "sep_cmaes": "Sep_CMA_ES", "snes": "SNES",
+                  "openes": "Open_ES"}
+METHODS = ("csa", "random", *EVOSAX_METHODS)  # the derivative-free methods
+SEARCH_STREAM = 3  # the key stream of the methods' own sampling (training 0, validation 1, test 2)
+OPENES_LEARNING_RATE = 0.05  # Adam on the raw parameters, as tune's default
+BASELINES_HINT = 'pip install "jaxauv[baselines]"'
+# sigma: the method's step size after the generation (the mean over entries where it is a
+# vector); population_loss: the mean over the generation's candidates of their batch loss.
+DF_LOG_FIELDS = (*LOG_FIELDS, "sigma", "population_loss")
+
+
+def import_evosax(method: str):
+    """The ``evosax`` module, or ``ImportError`` saying how to install it."""
+    try:
+        import evosax
+        import evosax.algorithms  # noqa: F401
+    except ImportError:
+        raise ImportError(f"method {method!r} needs evosax, which is not installed: "
+                          f"{BASELINES_HINT}") from None
+    return evosax
 
 
 def _flat_index(mask: dict) -> dict[str, np.ndarray]:
@@ -57,44 +114,239 @@ def _from_vectors(vectors: np.ndarray, template: dict, index: dict) -> dict:
     return out
 
 
-def evolution_strategy(
+def _numpy(tree):
+    """Every leaf a NumPy array: the same inputs to the compiled steps whether a state comes
+    from the previous generation or from a checkpoint, so a resume is bit for bit."""
+    return jax.tree_util.tree_map(np.asarray, tree)
+
+
+# --------------------------------------------------------------------------------------------
+# The methods: init(x0) -> state; ask(state, g) -> (candidates (P, d), state, aux);
+# tell(state, candidates, aux, losses, g) -> state; point(state) -> (d,); step_size(state).
+
+
+class CSA:
+    """(μ/μ_w, λ)-ES with cumulative step-size adaptation, μ = λ // 2 (Hansen 2016, Table 1).
+
+    Its normal draws come from a NumPy generator seeded by the run's key; its state (mean,
+    evolution path, σ) is arrays, the generator's state is checkpointed beside them.
+    """
+
+    def __init__(self, dim: int, population: int, sigma: float, key_data: np.ndarray):
+        self.dim, self.population, self.sigma = dim, population, sigma
+        self.mu = population // 2
+        w = np.log(self.mu + 0.5) - np.log(np.arange(1, self.mu + 1))
+        self.weights = w / w.sum()
+        mu_eff = 1.0 / np.sum(self.weights**2)
+        self.mu_eff = mu_eff
+        self.c_sigma = (mu_eff + 2.0) / (dim + mu_eff + 5.0)
+        self.d_sigma = (1.0 + 2.0 * max(0.0, math.sqrt((mu_eff - 1.0) / (dim + 1.0)) - 1.0)
+                        + self.c_sigma)
+        self.chi_d = math.sqrt(dim) * (1.0 - 1.0 / (4.0 * dim) + 1.0 / (21.0 * dim * dim))
+        self.rng = np.random.default_rng(np.asarray(key_data).astype(np.uint64))
+
+    def settings(self) -> dict:
+        return {}
+
+    def init(self, x0: np.ndarray) -> dict:
+        return {"mean": np.asarray(x0, float), "path": np.zeros(self.dim),
+                "sigma": np.asarray(float(self.sigma))}
+
+    def ask(self, state, generation):
+        z = self.rng.standard_normal((self.population, self.dim))
+        return state["mean"] + state["sigma"] * z, state, z
+
+    def tell(self, state, candidates, z, losses, generation) -> dict:
+        sigma = float(state["sigma"])
+        order = np.argsort(losses, kind="stable")[:self.mu]
+        step = self.weights @ z[order]
+        mean = state["mean"] + sigma * step
+        path = (1.0 - self.c_sigma) * state["path"] + math.sqrt(
+            self.c_sigma * (2.0 - self.c_sigma) * self.mu_eff) * step
+        sigma *= math.exp((self.c_sigma / self.d_sigma) * (np.linalg.norm(path) / self.chi_d
+                                                           - 1.0))
+        return {"mean": mean, "path": path, "sigma": np.asarray(sigma)}
+
+    def point(self, state) -> np.ndarray:
+        return state["mean"]
+
+    def step_size(self, state) -> float:
+        return float(state["sigma"])
+
+    def rng_state(self):
+        return self.rng.bit_generator.state
+
+    def restore_rng(self, saved, path) -> None:
+        try:
+            self.rng.bit_generator.state = saved
+        except (TypeError, ValueError, KeyError) as err:
+            raise ckpt.CheckpointError(f"{path}: its rng state cannot be restored ({err}); "
+                                       "it cannot be resumed") from None
+
+
+class RandomSearch:
+    """Candidates x₀ + σ·z around the initial point, drawn afresh each generation from the
+    run's search stream; the current point is the last generation's best candidate."""
+
+    def __init__(self, dim: int, population: int, sigma: float, key: jax.Array):
+        self.dim, self.population, self.sigma, self.key = dim, population, sigma, key
+
+    def settings(self) -> dict:
+        return {}
+
+    def init(self, x0: np.ndarray) -> dict:
+        x0 = np.asarray(x0, float)
+        return {"centre": x0, "point": x0.copy()}
+
+    def ask(self, state, generation):
+        z = np.asarray(jax.random.normal(jax.random.fold_in(self.key, generation),
+                                         (self.population, self.dim)))
+        return state["centre"] + self.sigma * z, state, None
+
+    def tell(self, state, candidates, aux, losses, generation) -> dict:
+        best = int(np.argsort(losses, kind="stable")[0])
+        return {"centre": state["centre"], "point": np.array(candidates[best])}
+
+    def point(self, state) -> np.ndarray:
+        return state["point"]
+
+    def step_size(self, state) -> float:
+        return float(self.sigma)
+
+
+class Evosax:
+    """An evosax distribution-based algorithm on the flat vector of tuned entries, with its
+    explicit ``params`` (evosax's defaults, σ set) and a key per generation."""
+
+    def __init__(self, method: str, dim: int, population: int, sigma: float, key: jax.Array):
+        self.algorithm, self.params, self.version = _evosax_algorithm(method, dim, population,
+                                                                      sigma)
+        self.method, self.key = method, key
+
+    def settings(self) -> dict:
+        extra = {"learning_rate": OPENES_LEARNING_RATE} if self.method == "openes" else {}
+        return {"evosax": self.version, **extra}
+
+    def init(self, x0: np.ndarray):
+        return _numpy(self.algorithm.init(self.key, jnp.asarray(x0, float), self.params))
+
+    def ask(self, state, generation):
+        key = jax.random.fold_in(self.key, generation)
+        candidates, state = self.algorithm.ask(key, state, self.params)
+        return np.asarray(candidates), state, key
+
+    def tell(self, state, candidates, key, losses, generation):
+        state, _ = self.algorithm.tell(key, jnp.asarray(candidates), jnp.asarray(losses),
+                                       state, self.params)
+        return _numpy(state)
+
+    def point(self, state) -> np.ndarray:
+        return np.asarray(state.mean)
+
+    def step_size(self, state) -> float:
+        return float(np.mean(state.std))
+
+
+@functools.lru_cache(maxsize=32)
+def _evosax_algorithm(method: str, dim: int, population: int, sigma: float):
+    """(algorithm, params, evosax version); one algorithm object per setting, so that its
+    compiled ask and tell (static in the algorithm) serve every run of a process."""
+    import optax
+
+    evosax = import_evosax(method)
+    cls = getattr(evosax.algorithms, EVOSAX_METHODS[method])
+    solution = jnp.zeros(dim)
+    if method == "openes":
+        algorithm = cls(population, solution, optimizer=optax.adam(OPENES_LEARNING_RATE),
+                        std_schedule=optax.constant_schedule(sigma))
+        params = algorithm.default_params
+    else:
+        algorithm = cls(population, solution)
+        params = algorithm.default_params.replace(std_init=jnp.asarray(sigma))
+    return algorithm, params, getattr(evosax, "__version__", None)
+
+
+def make_method(method: str, dim: int, population: int, sigma: float, key_data: np.ndarray):
+    """The ask/tell object of ``method`` (one of ``METHODS``) on ``dim`` tuned entries."""
+    key = stream_key(jax.random.wrap_key_data(jnp.asarray(key_data)), SEARCH_STREAM)
+    if method == "csa":
+        return CSA(dim, population, sigma, key_data)
+    if method == "random":
+        return RandomSearch(dim, population, sigma, key)
+    return Evosax(method, dim, population, sigma, key)
+
+
+def _check_method(method, population, sigma) -> None:
+    if method not in METHODS:
+        raise ValueError(f"method is {method!r}; expected one of {', '.join(METHODS)}")
+    _check_counts(population=(population, 2, MAX_N))
+    if method == "openes" and population % 2:
+        raise ValueError(f"population is {population}; expected an even number for 'openes' "
+                         "(its candidates come in mirrored pairs)")
+    if isinstance(sigma, bool) or not (isinstance(sigma, (int, float, np.number))
+                                       and math.isfinite(sigma) and sigma > 0):
+        raise ValueError(f"sigma is {sigma!r}; expected a step size > 0 in raw units")
+
+
+# --------------------------------------------------------------------------------------------
+# The driver
+
+
+def tune_derivative_free(
     scenario: Scenario,
     targets: str | Iterable[str] = "gains",
     objective: Objective | None = None,
     key: jax.Array | int = 0,
     *,
-    budget: int,
+    method: str = "csa",
+    generations: int = 100,
     population: int = 8,
-    realisations: int = 8,
+    batch_size: int = 16,
     sigma: float = 0.1,
     uncertainty: UncertaintySpec | None = None,
     validation_uncertainty: UncertaintySpec | None = None,
     train_duration: float | None = None,
     validation_duration: float | None = None,
     validation_size: int = 256,
-    validation_every: int = 2,
+    validation_every: int = 10,
     defuzz: str | None = None,
     rules: str = "value",
-    progress=None,
+    out: str | pathlib.Path | None = None,
+    resume: bool = False,
+    progress: bool | Callable | None = None,
+    callback: Callable[[dict], None] | None = None,
 ) -> TuneResult:
-    """Tune ``targets`` with a (μ/μ_w, λ)-ES within ``budget`` simulated realisation runs.
+    """Tune ``targets`` of ``scenario`` with a derivative-free ``method``.
 
     Args:
         scenario, targets, objective, key, uncertainty, validation_uncertainty,
-        train_duration, validation_duration, validation_size, defuzz, rules: as ``tune``'s
-            (same streams: the same key gives the same validation realisations).
-        budget: realisation runs of the training horizon, e.g. ``steps * batch_size`` of the
-            gradient run it is compared with; generations = budget // (population ×
-            realisations).
-        population: λ candidates per generation (μ = λ // 2 are recombined).
-        realisations: M training realisations per generation, shared by its candidates.
-        sigma: initial step size in raw units (0.1 ≈ a 10 % change of a log-scaled gain).
-        validation_every: validate the mean every k generations (and before the first).
+        train_duration, validation_duration, validation_size, defuzz, rules, out, resume,
+        progress, callback: as ``tune``'s (same streams: the same key gives the same training
+            batches and validation realisations).
+        method: one of ``METHODS``: ``"csa"``, ``"random"``, ``"cmaes"``, ``"sep_cmaes"``,
+            ``"snes"``, ``"openes"`` (the last four need evosax).
+        generations: generations to run (a resumed run may ask for more).
+        population: P candidates per generation (>= 2; even for ``"openes"``).
+        batch_size: B training realisations per generation, shared by its candidates.
+        sigma: initial step size in raw units (0.1 ≈ a 10 % change of a log-scaled gain); the
+            fixed one of ``"openes"`` and ``"random"``.
+        validation_every: validate the current point, keep the best and checkpoint every k
+            generations (and at the last).
 
     Returns:
-        A ``TuneResult`` (``method = "es"``) whose log rows are generations; ``step`` counts
-        generations and ``realisation_runs`` the budget used so far.
+        A ``TuneResult`` (``method`` set) whose log rows are generations (``DF_LOG_FIELDS``):
+        ``step`` counts generations, ``realisation_runs`` the P·B runs per generation so far,
+        ``train_loss`` is the generation's best candidate's batch loss.
+
+    Raises:
+        ValueError: bad settings, or a checkpoint from a different setup or method.
+        ImportError: an evosax method without evosax installed.
     """
+    _check_counts(generations=(generations, 0, MAX_STEPS), batch_size=(batch_size, 1, MAX_N),
+                  validation_every=(validation_every, 1, MAX_STEPS))
+    _check_method(method, population, sigma)
+    if method in EVOSAX_METHODS:
+        import_evosax(method)  # before anything is compiled
     objective = objective if objective is not None else Objective()
     setup = make_setup(
         scenario, targets, objective, key, uncertainty=uncertainty,
@@ -105,84 +357,207 @@ def evolution_strategy(
     d = count(setup.mask)
     if d == 0:
         raise ValueError(f"targets {targets!r} select nothing to tune")
-    generations = budget // (population * realisations)
-    if generations < 1:
-        raise ValueError(f"budget {budget!r} runs is less than one generation of "
-                         f"{population} candidates x {realisations} realisations")
-
-    # Recombination weights and CSA constants (Hansen 2016, Table 1).
-    mu = population // 2
-    w = np.log(mu + 0.5) - np.log(np.arange(1, mu + 1))
-    w /= w.sum()
-    mu_eff = 1.0 / np.sum(w**2)
-    c_sigma = (mu_eff + 2.0) / (d + mu_eff + 5.0)
-    d_sigma = 1.0 + 2.0 * max(0.0, math.sqrt((mu_eff - 1.0) / (d + 1.0)) - 1.0) + c_sigma
-    chi_d = math.sqrt(d) * (1.0 - 1.0 / (4.0 * d) + 1.0 / (21.0 * d * d))
-
+    check_batch_memory("population x batch_size", population * batch_size, setup.train_base,
+                       setup.train_spec)
     initial_raw = setup.space.encode()
     trainable, frozen = partition(initial_raw, setup.mask)
     index = _flat_index(setup.mask)
-    mean = _to_vector(trainable, index)
-    path = np.zeros(d)
-    rng = np.random.default_rng(np.asarray(setup.key_data).astype(np.uint64))
-    report = _progress(progress, generations)
-
-    log: list[dict] = []
-    started = time.perf_counter()
+    strategy = make_method(method, d, population, float(sigma), setup.key_data)
+    es_state = strategy.init(_to_vector(trainable, index))
     as_tree = lambda v: {n: x[0] for n, x in _from_vectors(v[None], trainable, index).items()}  # noqa: E731
-    best_tree = current = as_tree(mean)
-    with CompileTimer() as timer:
-        results = validate(setup, current, frozen)
-    compile_s = timer.seconds  # excluded from the reported time per generation
-    before = best_results = results
-    row = {"step": 0, "realisation_runs": 0, **validation_row(results, objective)}
-    best_step, best_val = 0, row["val_loss"]
-    row["elapsed_s"] = time.perf_counter() - started
-    log.append(row)
 
-    for g in range(generations):
-        with CompileTimer() as timer:
-            z = rng.standard_normal((population, d))
-            candidates = _from_vectors(mean + sigma * z, trainable, index)
-            batch = setup.train_batch(g * realisations, realisations)
-            losses, _, bad = population_losses(candidates, frozen, setup.mask, setup.space, batch,
-                                               objective)
-            losses = np.asarray(losses)
-            order = np.argsort(losses, kind="stable")[:mu]
-            step = w @ z[order]
-            mean = mean + sigma * step
-            path = (1.0 - c_sigma) * path + math.sqrt(c_sigma * (2.0 - c_sigma) * mu_eff) * step
-            sigma *= math.exp((c_sigma / d_sigma) * (np.linalg.norm(path) / chi_d - 1.0))
+    out_dir = pathlib.Path(out) if out is not None else None
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        outputs.remove_temporaries(out_dir, (CHECKPOINT_FILE, LOG_FILE))
+    path = out_dir / CHECKPOINT_FILE if out_dir is not None else None
+    state = {"step": 0, "best_step": 0, "best_validation": math.inf, "log": [], "elapsed": 0.0}
+    best = as_tree(strategy.point(es_state))
+    validation_before = validation_best = None
+    fingerprint = setup.fingerprint() | {
+        "method": method, "population": population, "sigma": float(sigma),
+        "batch_size": batch_size, "validation_every": validation_every,
+        "method_settings": strategy.settings(),
+    }
+    if resume and path is not None and path.exists():
+        template_val = _validation_template(validation_size)
+        meta = ckpt.read_meta(path)
+        _check_fingerprint(meta["fingerprint"], fingerprint, path)
+        trees, meta = ckpt.load(path, {
+            "strategy": es_state, "best": best,
+            "validation_before": template_val, "validation_best": template_val,
+        }, finite=("best",))
+        state = _checked_state(meta["state"], path)
+        if generations < state["step"]:
+            raise ValueError(
+                f"generations is {generations}, but {path} is at generation {state['step']}; "
+                f"expected generations >= {state['step']} (a resumed run continues from its "
+                "checkpoint; it cannot go back)")
+        es_state, best = _numpy(trees["strategy"]), trees["best"]
+        if isinstance(strategy, CSA):
+            strategy.restore_rng(meta.get("rng"), path)
+        validation_before = {k: np.asarray(v) for k, v in trees["validation_before"].items()}
+        validation_best = {k: np.asarray(v) for k, v in trees["validation_best"].items()}
+
+    report = _progress(progress, generations, batch_size, objective)
+    started = time.perf_counter() - state["elapsed"]
+    timing = {"steps": 0, "step_s": 0.0, "validations": 0, "validation_s": 0.0}
+    runs = population * batch_size  # per generation
+    if state["step"] > 0:
+        _note(report, f"resuming from generation {state['step']} of {path} (best validation "
+                      f"{significant(state['best_validation'], 4)} at generation "
+                      f"{state['best_step']}); running to generation {generations}")
+
+    def save() -> None:
+        if out_dir is None:
+            return
+        state["elapsed"] = time.perf_counter() - started
+        meta = {"fingerprint": fingerprint, "state": state}
+        if isinstance(strategy, CSA):
+            meta["rng"] = strategy.rng_state()
+        ckpt.save(path, {
+            "strategy": es_state, "best": best,
+            "validation_before": _fields(validation_before),
+            "validation_best": _fields(validation_best),
+        }, meta)
+        write_log(out_dir / LOG_FILE, state["log"], DF_LOG_FIELDS)
+
+    def remaining(step: int) -> float:
+        if not timing["steps"]:
+            return math.nan
+        per_validation = timing["validation_s"] / max(timing["validations"], 1)
+        return ((generations - step) * timing["step_s"] / timing["steps"]
+                + _validations(step, generations, validation_every) * per_validation)
+
+    def record(row: dict) -> None:
+        row["elapsed_s"] = time.perf_counter() - started
+        state["log"].append(row)
+        if report is not None:
+            per = timing["step_s"] / timing["steps"] if timing["steps"] else math.nan
+            report(row, (state["best_step"], state["best_validation"]), per,
+                   runs / per if per > 0 else math.nan, remaining(row["step"]))
+        if callback is not None:
+            callback(row)
+
+    def validate_now(row: dict) -> float:
+        """Validate the method's current point; returns the seconds spent compiling."""
+        nonlocal best, validation_before, validation_best
+        begin = time.perf_counter()
+        current = as_tree(strategy.point(es_state))
+        with CompileTimer() as compiling:
+            results = validate(setup, current, frozen)
+        timing["validations"] += 1
+        timing["validation_s"] += time.perf_counter() - begin - compiling.seconds
+        row.update(validation_row(results, objective))
+        if validation_before is None:
+            validation_before = results
+        if row["val_loss"] < state["best_validation"]:
+            state["best_validation"], state["best_step"] = row["val_loss"], row["step"]
+            best, validation_best = current, results
+        return compiling.seconds
+
+    if state["step"] == 0 and not state["log"]:
+        row = {"step": 0, "realisation_runs": 0, "sigma": strategy.step_size(es_state)}
+        _note(report, f"compiling the validation ({validation_size} realisations of "
+                      f"{setup.validation_base.n_samples} samples) ...")
+        row["compile_s"] = validate_now(row)
+        record(row)
+        save()
+
+    for g in range(state["step"], generations):
+        first = timing["steps"] == 0
+        if first:
+            _note(report, f"compiling the {method} generation ({population} candidates x "
+                          f"{batch_size} realisations of {setup.train_base.n_samples} "
+                          "samples) ...")
+        begin = time.perf_counter()
+        with CompileTimer() as compiling:
+            candidates, asked, aux = strategy.ask(es_state, g)
+            batch = setup.train_batch(g * batch_size, batch_size)
+            losses, member_losses, bad = population_losses(
+                _from_vectors(candidates, trainable, index), frozen, setup.mask, setup.space,
+                batch, objective)
+            losses, bad = np.asarray(losses), np.asarray(bad)
+            es_state = strategy.tell(asked, candidates, aux, losses, g)
+            i = int(np.argsort(losses, kind="stable")[0])
             row = {
                 "step": g + 1,
-                "train_loss": float(losses[order[0]]),
-                "train_failures": int(np.asarray(bad)[order[0]].sum()),
-                "realisation_runs": (g + 1) * population * realisations,
+                "train_loss": float(losses[i]),
+                "train_penalty": penalty_part(np.asarray(member_losses)[i], bad[i], objective),
+                "train_failures": int(bad[i].sum()),
+                "realisation_runs": (g + 1) * runs,
+                "sigma": strategy.step_size(es_state),
+                "population_loss": float(np.mean(losses)),
             }
-            if (g + 1) % validation_every == 0 or g + 1 == generations:
-                current = as_tree(mean)
-                results = validate(setup, current, frozen)
-                row.update(validation_row(results, objective))
-                if row["val_loss"] < best_val:
-                    best_step, best_val = g + 1, row["val_loss"]
-                    best_tree, best_results = current, results
-        compile_s += timer.seconds
-        row["elapsed_s"] = time.perf_counter() - started
-        log.append(row)
-        if report is not None:
-            running = max(row["elapsed_s"] - compile_s, 1e-9)
-            report(row, (best_step, best_val), running / (g + 1),
-                   row["realisation_runs"] / running)
+        row["step_s"] = time.perf_counter() - begin - compiling.seconds
+        row["compile_s"] = compiling.seconds
+        timing["steps"] += 1
+        timing["step_s"] += row["step_s"]
+        state["step"] = g + 1
+        validating = (g + 1) % validation_every == 0 or g + 1 == generations
+        if validating:
+            row["compile_s"] += validate_now(row)
+        if first:
+            rate = significant(runs / row["step_s"]) if row["step_s"] > 0 else "-"
+            text = (f"{method} generation compiled in {compiling.seconds:.1f} s; a "
+                    f"generation takes {significant(row['step_s'])} s ({rate} runs/s)")
+            if g + 1 < generations:
+                text += (f": estimated {duration(remaining(g + 1))} for the "
+                         f"{generations - g - 1} generations left")
+            _note(report, text)
+        record(row)
+        if validating:
+            save()
 
     return TuneResult(
         setup=setup,
         initial_raw=initial_raw,
-        best_raw=combine(best_tree, frozen, setup.mask),
-        final_raw=combine(as_tree(mean), frozen, setup.mask),
-        best_step=best_step,
-        best_validation=best_val,
-        log=log,
-        validation_before=before,
-        validation_best=best_results,
-        method="es",
+        best_raw=combine(best, frozen, setup.mask),
+        final_raw=combine(as_tree(strategy.point(es_state)), frozen, setup.mask),
+        best_step=state["best_step"],
+        best_validation=state["best_validation"],
+        log=state["log"],
+        validation_before=validation_before,
+        validation_best=validation_best,
+        method=method,
     )
+
+
+def evolution_strategy(
+    scenario: Scenario,
+    targets: str | Iterable[str] = "gains",
+    objective: Objective | None = None,
+    key: jax.Array | int = 0,
+    *,
+    budget: int,
+    population: int = 8,
+    realisations: int = 8,
+    sigma: float = 0.1,
+    validation_every: int = 2,
+    **kwargs,
+) -> TuneResult:
+    """Tune ``targets`` with the CSA evolution strategy within ``budget`` simulated runs.
+
+    ``tune_derivative_free`` with ``method="csa"`` and generations = budget // (population ×
+    realisations).
+
+    Args:
+        budget: realisation runs of the training horizon, e.g. ``steps * batch_size`` of the
+            gradient run it is compared with.
+        population: λ candidates per generation (μ = λ // 2 are recombined).
+        realisations: M training realisations per generation, shared by its candidates.
+        sigma: initial step size in raw units.
+        validation_every: validate the mean every k generations (and before the first).
+        **kwargs: the other arguments of ``tune_derivative_free`` (``uncertainty``,
+            ``train_duration``, ``validation_size``, ``defuzz``, ``rules``, ``progress``, …).
+    """
+    generations = budget // (population * realisations)
+    if generations < 1:
+        raise ValueError(f"budget {budget!r} runs is less than one generation of "
+                         f"{population} candidates x {realisations} realisations")
+    return tune_derivative_free(
+        scenario, targets, objective, key, method="csa", generations=generations,
+        population=population, batch_size=realisations, sigma=sigma,
+        validation_every=validation_every, **kwargs,
+    )
+

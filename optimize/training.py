@@ -715,6 +715,13 @@ def _check_fingerprint(stored, current: dict, path) -> None:
     if not isinstance(stored, dict):
         raise ckpt.CheckpointError(f"{path}: its fingerprint is {_shown(stored)}; expected a "
                                    "table (a damaged or foreign checkpoint)")
+    # A gradient run's fingerprint has no method (it predates the derivative-free ones).
+    methods = stored.get("method", "gradient"), current.get("method", "gradient")
+    if methods[0] != methods[1]:
+        raise ckpt.CheckpointError(
+            f"{path} was written by a different tuning method (method: checkpoint "
+            f"{_shown(methods[0])}, now {_shown(methods[1])}); resume with the same method, or "
+            "use a new output directory")
     differ = [k for k in current if stored.get(k) != current[k]]
     if differ:
         details = "; ".join(
