@@ -74,7 +74,8 @@ from optimize.training import (
 
 EVOSAX_METHODS = {"cmaes": "CMA_ES", "sep_cmaes": "Sep_CMA_ES", "snes": "SNES",
                   "openes": "Open_ES"}
-METHODS = ("csa", "random", *EVOSAX_METHODS)  # the derivative-free methods
+METHODS = ("csa", "random", *EVOSAX_METHODS)
+"""The derivative-free methods of ``tune_derivative_free`` (the last four need evosax)."""
 SEARCH_STREAM = 3  # the key stream of the methods' own sampling (training 0, validation 1, test 2)
 OPENES_LEARNING_RATE = 0.05  # Adam on the raw parameters, as tune's default
 BASELINES_HINT = 'pip install "jaxauv[baselines]"'
