@@ -8,6 +8,14 @@ exact model), all on the same held-out realisations of the full horizon.
 
     python experiments/tune_paper.py                 # ~15 min on 2 cores
     python experiments/tune_paper.py --quick --out /tmp/tuning   # smoke run, ~3 min
+    python experiments/tune_paper.py --methods csa,cmaes,snes    # and a sweep of those methods
+
+With ``--methods``, every derivative-free method named (optimize.METHODS) is also run on every
+target set over a grid of population sizes and initial step sizes (``--populations``,
+``--sigmas``), each with SWEEP_FACTOR times the gradient run's simulated training runs; the
+configuration with the lowest validation loss of each method and target set is evaluated on
+the test realisations (selection never sees them). Written to sweep.json and sweep.md beside
+the study's table.
 
 Design (the library does the work: optimize.tune, optimize.evolution_strategy,
 optimize.held_out):
@@ -67,6 +75,9 @@ LEARNING_RATE = 0.05
 OUT = "experiments/results/tuning"
 QUICK_OUT = "experiments/results/tuning-quick"  # untracked: a smoke run's output
 ES_RUNS_FACTOR = 8
+SWEEP_FACTOR = ES_RUNS_FACTOR  # simulated runs of a swept method, in gradient runs
+SWEEP_GRID = {"populations": (8, 16), "sigmas": (0.05, 0.1, 0.2)}
+QUICK_SWEEP_GRID = {"populations": (4,), "sigmas": (0.1, 0.3)}
 
 
 def training_uncertainty(base):
@@ -188,6 +199,73 @@ def run_example(example: str, settings: dict, out: pathlib.Path) -> dict:
     return {"rows": rows}
 
 
+def run_sweep(example: str, settings: dict, methods, populations, sigmas) -> list[dict]:
+    """Each method on each target set over populations x sigmas at SWEEP_FACTOR times the
+    gradient's simulated runs: the validation of every configuration, and the test of the
+    configuration with the lowest validation loss per method and target set."""
+    fuzzy_base = prepare_scenario(paper_scenario(example, "fuzzy"), DEFUZZ, dense_rules=True)
+    test_spec = default_uncertainty(fuzzy_base)
+    budget = SWEEP_FACTOR * settings["steps"] * settings["batch"]
+    realisations = settings["realisations"]
+    rows = []
+    for key, targets in TARGET_SETS.items():
+        for method in methods:
+            chosen = None
+            for population in populations:
+                if method == "openes" and population % 2:
+                    continue  # OpenAI-ES draws mirrored pairs
+                generations = max(1, budget // (population * realisations))
+                for sigma in sigmas:
+                    t = time.perf_counter()
+                    result = optimize.tune_derivative_free(
+                        fuzzy_base, targets, OBJECTIVE, SEED, method=method,
+                        generations=generations, population=population,
+                        batch_size=realisations, sigma=sigma,
+                        uncertainty=training_uncertainty(fuzzy_base),
+                        train_duration=settings["train_duration"],
+                        validation_duration=settings["train_duration"],
+                        validation_size=settings["validation_size"],
+                        validation_every=max(1, generations // 8), progress=True,
+                    )
+                    row = {
+                        "example": example, "targets": key, "method": method,
+                        "population": population, "sigma": sigma, "generations": generations,
+                        "budget_runs": result.log[-1]["realisation_runs"],
+                        "tune_seconds": time.perf_counter() - t, "best_step": result.best_step,
+                        "validation_best": optimize.training.validation_row(
+                            result.validation_best, OBJECTIVE),
+                    }
+                    rows.append(row)
+                    if chosen is None or result.best_validation < chosen[1].best_validation:
+                        chosen = (row, result)
+            if chosen is not None:
+                row, result = chosen
+                results = optimize.held_out(result.scenario(), test_spec,
+                                            stream_key(SEED, TEST_STREAM), settings["test_size"])
+                row["selected"] = True
+                row["test"] = optimize.statistics(results)
+    return rows
+
+
+def sweep_table(rows: list[dict]) -> str:
+    """The sweep as Markdown: every configuration's best validation, the selected one's test."""
+    lines = [
+        "| example | targets | method | population | sigma | generations | runs | "
+        "best validation loss | validation MSE [m²] | test MSE mean [m²] | test failures | "
+        "tuning time [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        v, t = r["validation_best"], r.get("test")
+        test = (f"{t['mse_mean']:.3f} | {t['failures']}/{t['n']}" if t else "– | –")
+        lines.append(
+            f"| {r['example']} | ({r['targets']}) | {r['method']} | {r['population']} | "
+            f"{r['sigma']:g} | {r['generations']} | {r['budget_runs']} | {v['val_loss']:.4g} | "
+            f"{v['val_mse']:.4g} | {test} | {r['tune_seconds']:.0f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def markdown_table(rows: list[dict]) -> str:
     lines = [
         "| example | controller | test MSE mean [m²] | median | MAE [m] | failures | "
@@ -211,28 +289,68 @@ def main() -> None:
     parser.add_argument("--out", default=None, help=f"default {OUT}, or {QUICK_OUT} with --quick")
     parser.add_argument("--quick", action="store_true", help="tiny smoke run")
     parser.add_argument("--examples", default=",".join(EXAMPLES))
+    parser.add_argument("--methods", default="", metavar="LIST",
+                        help="also sweep these derivative-free methods (of "
+                        f"{', '.join(optimize.METHODS)}) over --populations x --sigmas")
+    parser.add_argument("--populations", metavar="LIST", help="population sizes of the sweep "
+                        f"(default {SWEEP_GRID['populations']}, --quick "
+                        f"{QUICK_SWEEP_GRID['populations']})")
+    parser.add_argument("--sigmas", metavar="LIST", help="initial step sizes of the sweep "
+                        f"(default {SWEEP_GRID['sigmas']}, --quick {QUICK_SWEEP_GRID['sigmas']})")
+    parser.add_argument("--sweep-only", action="store_true",
+                        help="run the --methods sweep only (results.json and table.md untouched)")
     args = parser.parse_args()
     settings = QUICK if args.quick else FULL
+    grid = QUICK_SWEEP_GRID if args.quick else SWEEP_GRID
+    methods = [m for m in args.methods.split(",") if m]
+    for m in methods:
+        if m not in optimize.METHODS:
+            parser.error(f"--methods names {m!r}; expected some of {', '.join(optimize.METHODS)}")
+    populations = [int(x) for x in args.populations.split(",")] if args.populations \
+        else grid["populations"]
+    sigmas = [float(x) for x in args.sigmas.split(",")] if args.sigmas else grid["sigmas"]
+    if args.sweep_only and not methods:
+        parser.error("--sweep-only needs --methods")
     # A smoke run never overwrites the committed study.
     out = pathlib.Path(args.out or (QUICK_OUT if args.quick else OUT))
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
+    examples = args.examples.split(",")
+    if not args.sweep_only:
+        run_study(examples, settings, out, args.quick)
+    if methods:
+        sweep = []
+        for example in examples:
+            sweep += run_sweep(example, settings, methods, populations, sigmas)
+        record = {"settings": settings, "seed": SEED, "budget_factor": SWEEP_FACTOR,
+                  "populations": list(populations), "sigmas": list(sigmas), "rows": sweep,
+                  "command": "python experiments/tune_paper.py" + (" --quick" if args.quick
+                                                                   else "")
+                  + f" --methods {','.join(methods)}"}
+        (out / "sweep.json").write_text(
+            json.dumps(optimize.cli._json_safe(record), indent=2) + "\n", encoding="utf-8")
+        (out / "sweep.md").write_text(sweep_table(sweep), encoding="utf-8")
+        print(sweep_table(sweep))
+    print(f"total {time.perf_counter() - started:.0f} s")
+
+
+def run_study(examples, settings: dict, out: pathlib.Path, quick: bool) -> None:
+    """The study's table: results.json and table.md in ``out``."""
+    started = time.perf_counter()
     rows = []
-    for example in args.examples.split(","):
+    for example in examples:
         rows += run_example(example, settings, out)["rows"]
     results = {
         "settings": settings, "seed": SEED, "defuzz": DEFUZZ, "learning_rate": LEARNING_RATE,
         "objective": dataclasses.asdict(OBJECTIVE), "target_sets": TARGET_SETS,
         "total_seconds": time.perf_counter() - started, "rows": rows,
-        "command": "python experiments/tune_paper.py" + (" --quick" if args.quick else ""),
+        "command": "python experiments/tune_paper.py" + (" --quick" if quick else ""),
     }
     # JSON has no NaN: undefined numbers (no valid realisation) are written as null.
     text = json.dumps(optimize.cli._json_safe(results), indent=2)
     (out / "results.json").write_text(text + "\n", encoding="utf-8")
     (out / "table.md").write_text(markdown_table(rows), encoding="utf-8")
     print(markdown_table(rows))
-    print(f"total {results['total_seconds']:.0f} s")
-
 
 if __name__ == "__main__":
     main()

@@ -33,6 +33,7 @@ The methods (``METHODS``):
 from __future__ import annotations
 
 import functools
+import importlib.metadata
 import math
 import pathlib
 import time
@@ -264,7 +265,7 @@ def _evosax_algorithm(method: str, dim: int, population: int, sigma: float):
     else:
         algorithm = cls(population, solution)
         params = algorithm.default_params.replace(std_init=jnp.asarray(sigma))
-    return algorithm, params, getattr(evosax, "__version__", None)
+    return algorithm, params, importlib.metadata.version("evosax")
 
 
 def make_method(method: str, dim: int, population: int, sigma: float, key_data: np.ndarray):

@@ -8,6 +8,7 @@ methods are skipped where evosax is not installed.
 
 from __future__ import annotations
 
+import importlib.metadata
 import json
 import sys
 
@@ -102,6 +103,9 @@ def test_resume_gives_the_generations_of_an_uninterrupted_run(base, method, tmp_
     # The last checkpoint is at generation 2: the kill lost one, at most validation_every.
     _, meta = optimize.checkpoint.load(tmp_path / "cut" / "checkpoint.npz", {})
     assert meta["state"]["step"] == 2
+    if method == "cmaes":  # another evosax may draw other candidates: its version is checked
+        version = importlib.metadata.version("evosax")
+        assert meta["fingerprint"]["method_settings"] == {"evosax": version}
     resumed = _search(base, method, tmp_path / "cut", resume=True)
     keys = ("step", "train_loss", "train_failures", "sigma", "population_loss", "val_loss",
             "val_mse", "realisation_runs")
