@@ -255,13 +255,16 @@ def sweep_table(rows: list[dict]) -> str:
         "tuning time [s] |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
+    fmt = lambda x, f: "–" if x is None else f.format(x)  # noqa: E731
     for r in rows:
         v, t = r["validation_best"], r.get("test")
-        test = (f"{t['mse_mean']:.3f} | {t['failures']}/{t['n']}" if t else "– | –")
+        # No test for the configurations not selected; no MSE where every run diverged.
+        test = (f"{fmt(t['mse_mean'], '{:.3f}')} | {t['failures']}/{t['n']}" if t else "– | –")
         lines.append(
             f"| {r['example']} | ({r['targets']}) | {r['method']} | {r['population']} | "
-            f"{r['sigma']:g} | {r['generations']} | {r['budget_runs']} | {v['val_loss']:.4g} | "
-            f"{v['val_mse']:.4g} | {test} | {r['tune_seconds']:.0f} |"
+            f"{r['sigma']:g} | {r['generations']} | {r['budget_runs']} | "
+            f"{fmt(v['val_loss'], '{:.4g}')} | {fmt(v['val_mse'], '{:.4g}')} | {test} | "
+            f"{r['tune_seconds']:.0f} |"
         )
     return "\n".join(lines) + "\n"
 
