@@ -108,7 +108,8 @@ class FuzzyPIDController:
     """Fuzzy self-tuning PID, eqs. (18)–(19): k = k0 + h ⊙ Δk(g_e·e, g_ec·ec) per channel.
 
     ``input_scale`` (3, 2) = (g_e, g_ec) per channel and ``output_scale`` (3, 3) =
-    (h_p, h_i, h_d) per channel (SPEC §5 [choice]); ``system`` is the fuzzy scheduler.
+    (h_p, h_i, h_d) per channel (chosen: the paper prints none; see docs/model.md, 'Every
+    reconstructed or chosen setting'); ``system`` is the fuzzy scheduler.
     """
 
     gains: PIDGains
@@ -142,7 +143,8 @@ class BacksteppingMemory(NamedTuple):
 
 @pytree_dataclass
 class BacksteppingController:
-    """Backstepping, eqs. (25)–(26) with the virtual controls of SPEC §4 [reconstructed].
+    """Backstepping, eqs. (25)–(26) with reconstructed virtual controls (the paper prints
+    the torque laws only; see docs/model.md, 'Backstepping').
 
     qd = υ̇d + cθ(υd − υ), rd = cosθ (χ̇d + cψ wrap(χd − χ)); command derivatives are backward
     differences over one sample, zero at k = 0. ``k`` (5,) = (k1 … k5).

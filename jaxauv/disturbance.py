@@ -1,4 +1,4 @@
-"""Environmental disturbances τw acting on the plant (paper eq. 21, SPEC §7).
+"""Environmental disturbances τw acting on the plant (paper eq. 21; docs/model.md, 'Disturbances').
 
 A disturbance is a PyTree with two methods:
 

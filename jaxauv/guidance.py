@@ -1,4 +1,4 @@
-"""Path-frame errors and 3D line-of-sight guidance, paper eqs. (7)–(15) (SPEC §2–§3)."""
+"""Path-frame errors and 3D line-of-sight guidance, paper eqs. (7)–(15)."""
 
 from __future__ import annotations
 
@@ -73,8 +73,10 @@ def guidance(path, params: GuidanceParams, position: jax.Array, s: jax.Array) ->
     """LOS guidance for a vehicle at ``position`` (3,) with virtual point parameter ``s``.
 
     ψr, θr from eq. (11); desired direction d = R_F (cosθr cosψr, cosθr sinψr, −sinθr),
-    χd = atan2(d_y, d_x), υd = asin(−d_z) (eq. 12, SPEC §3); ṡ = (Ud cosψr cosθr + kx xe)/‖p'‖
-    (eq. 13). cos(atan x) = 1/√(1+x²) and sin(atan x) = x/√(1+x²), so no trigonometry.
+    χd = atan2(d_y, d_x), υd = asin(−d_z) (eq. 12, whose χd is garbled in the available text
+    and reconstructed here; see docs/model.md, 'Line-of-sight guidance and the virtual point');
+    ṡ = (Ud cosψr cosθr + kx xe)/‖p'‖ (eq. 13). cos(atan x) = 1/√(1+x²) and
+    sin(atan x) = x/√(1+x²), so no trigonometry.
     """
     reference, tangent = point_and_tangent(path, s)
     frame = path_frame(tangent)

@@ -1,4 +1,8 @@
-"""Path-following metrics (SPEC §8 [reconstructed])."""
+"""Path-following metrics: MSE and MAE of the path-following error.
+
+The paper names them without defining them over a 3D error; the definitions here are
+reconstructed (see docs/model.md, 'Discretisation in time').
+"""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""5-DOF AUV plant: kinematics and kinetics, paper eqs. (2)–(3) (SPEC §1).
+"""5-DOF AUV plant: kinematics and kinetics, paper eqs. (2)–(3).
 
 State ``X = (x, y, z, θ, ψ, u, v, w, q, r)`` (shape (10,)), input ``τ = (τu, τq, τr)``,
 disturbance ``τw = (τwu, τwv, τww, τwq, τwr)``. Roll is neglected. NED frame: z is down.
@@ -49,7 +49,7 @@ def dynamics(params: PlantParams, X: jax.Array, tau: jax.Array, tau_w: jax.Array
 
 
 def flow_angles(X: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """Course χ = atan2(ẏ, ẋ), flight-path elevation υ = atan(−ż/√(ẋ²+ẏ²)), speed U (SPEC §1)."""
+    """Course χ = atan2(ẏ, ẋ), flight-path elevation υ = atan(−ż/√(ẋ²+ẏ²)), speed U."""
     xdot, ydot, zdot = inertial_velocity(X)
     u, v, w = X[5], X[6], X[7]
     return (

@@ -4,8 +4,8 @@ A scenario's traced leaves (gains, initial state, model and plant parameters, di
 numbers, guidance gains, fuzzy parameters) can differ across a batch; its static fields
 (path kind, controller kind, sample count, substeps, fuzzy method choices) fix the compiled
 program. ``build_scenario`` turns a configuration dictionary, laid out like a scenario file
-(SPEC §9) with every default filled in, into a ``Scenario``; ``jaxauv.load_scenario`` reads and
-checks the file first.
+(see the scenario-file reference, docs/scenario-file.md) with every default filled in, into a
+``Scenario``; ``jaxauv.load_scenario`` reads and checks the file first.
 """
 
 from __future__ import annotations
@@ -66,7 +66,8 @@ class Scenario:
         return self.n_samples * float(self.control_period)
 
 
-# Defaults of SPEC §8/§9. Path-kind parameters have per-kind defaults below.
+# The reference defaults (docs/model.md, 'The paper's two examples and the reference defaults';
+# docs/scenario-file.md). Path-kind parameters have per-kind defaults below.
 DEFAULTS: dict[str, Any] = {
     "name": "scenario",
     "description": "",  # one line, listed by `jaxauv scenarios`; does not change the run
@@ -86,7 +87,7 @@ DEFAULTS: dict[str, Any] = {
         "kind": "fuzzy_pid",
         "model": "case1",
         # Initial gains and backstepping gains: calibrated to the paper's printed numbers
-        # (experiments/calibration/paper.toml, issue 16); SPEC §8's choices before it are
+        # (experiments/calibration/paper.toml); the gains chosen before the calibration are
         # PREVIOUS_CONTROLLER.
         "kp0": [0.666, 0.8758, 3.844],
         "ki0": [0.00337, 0.004845, 0.0004327],
@@ -111,7 +112,7 @@ DEFAULTS: dict[str, Any] = {
     },
 }
 
-# The controller settings SPEC §8 chose where the paper prints none: the reference defaults
+# The controller settings chosen where the paper prints none: the reference defaults
 # before the calibration of experiments/calibration/paper.toml. Named and kept so that earlier
 # results can be rerun: ``paper_config(..., defaults="previous")``.
 PREVIOUS_CONTROLLER: dict[str, Any] = {
@@ -131,7 +132,7 @@ PATH_DEFAULTS: dict[str, dict[str, Any]] = {
 
 CONTROLLER_KINDS = ("pid", "fuzzy_pid", "backstepping")
 # Optional [fuzzy] keys: membership parameters and rule weights that replace the paper's
-# (SPEC §5), e.g. as written by ``jaxauv tune``. Absent keys keep the paper's values, so they
+# (its §3.3), e.g. as written by ``jaxauv tune``. Absent keys keep the paper's values, so they
 # have no entry in DEFAULTS. Shapes are those of the ``FuzzySystem`` fields of the same name.
 FUZZY_PARAMETER_KEYS = (
     "input_centres", "input_widths", "output_centres", "output_widths", "rules",
@@ -178,9 +179,9 @@ def _rule_support(rules: np.ndarray) -> tuple | None:
 
 
 def build_scenario(config: dict) -> Scenario:
-    """A ``Scenario`` from a configuration laid out like a scenario file (SPEC §9).
+    """A ``Scenario`` from a configuration laid out like a scenario file (docs/scenario-file.md).
 
-    Missing fields take the defaults of SPEC §8. The configuration is assumed valid:
+    Missing fields take the reference defaults (``DEFAULTS``). The configuration is assumed valid:
     ``jaxauv.load_scenario`` / ``jaxauv.scenario_file.validate`` check it first.
     """
     c = merge_defaults(config)
@@ -261,11 +262,11 @@ PAPER_CONTROLLERS = ("pid1", "pid2", "bs1", "bs2", "fuzzy")
 
 
 def paper_config(example: str, controller: str, defaults: str = "calibrated") -> dict:
-    """Configuration of one of the paper's runs (SPEC §8): ``example`` in ("tanh", "ellipse"),
+    """Configuration of one of the paper's runs: ``example`` in ("tanh", "ellipse"),
     ``controller`` in ("pid1", "pid2", "bs1", "bs2", "fuzzy").
 
-    ``defaults="previous"`` writes out ``PREVIOUS_CONTROLLER`` (SPEC §8's chosen gains) in
-    place of the calibrated ``DEFAULTS``.
+    ``defaults="previous"`` writes out ``PREVIOUS_CONTROLLER`` (the gains chosen before the
+    calibration) in place of the calibrated ``DEFAULTS``.
     """
     if defaults not in DEFAULT_SETS:
         raise ValueError(f"defaults is {defaults!r}; expected one of {DEFAULT_SETS}")

@@ -1,6 +1,6 @@
-"""Scenario files (SPEC §9): read, check and write the TOML that describes one run.
+"""Scenario files (docs/scenario-file.md): read, check and write the TOML that describes one run.
 
-A scenario file names only what differs from the defaults of SPEC §8 (``scenario.DEFAULTS``).
+A scenario file names only what differs from the reference defaults (``scenario.DEFAULTS``).
 ``validate`` refuses a bad configuration where it enters, before anything is built or
 compiled: unknown keys (a typo is never silently ignored), wrong types and lengths,
 non-finite numbers and physically impossible values, each with a message that names the file,
@@ -30,7 +30,8 @@ try:
 except ModuleNotFoundError:  # Python 3.10: the same parser, packaged separately.
     import tomli as tomllib
 
-# The universes are the paper's (SPEC §5), fixed: tuned centres must stay inside them.
+# The universes are the paper's scheduler's (reconstructed; docs/model.md, 'Fuzzy gain
+# scheduler'), fixed: tuned centres must stay inside them.
 from jaxauv.fuzzy import (
     _PAPER_INPUT_UNIVERSE,
     _PAPER_OUTPUT_UNIVERSE,
@@ -384,8 +385,8 @@ def _check_values(checks: _Checks, c: dict) -> dict:
     out["initial"]["s"] = _number(checks, "initial.s", init["s"])
 
     for key, value in c["guidance"].items():
-        # SPEC §3: with kx, ky, kz <= 0 the law drives the virtual point and the line of sight
-        # away from the path instead of towards it.
+        # Eqs. 11 and 13: with kx, ky, kz <= 0 the law drives the virtual point and the line of
+        # sight away from the path instead of towards it.
         why = "the LOS law converges only for positive gains" if key in "kx ky kz" else ""
         out["guidance"][key] = _number(checks, f"guidance.{key}", value, "> 0", why)
 
@@ -393,7 +394,7 @@ def _check_values(checks: _Checks, c: dict) -> dict:
     _choice(checks, "controller.kind", ctrl["kind"], CONTROLLER_KINDS)
     octrl["model"] = _parameters(checks, "controller.model", ctrl["model"])
     channels = tuple(_CHANNELS.split(", "))
-    # SPEC §4: the PID laws feed back -k·e; a negative gain is positive feedback. Zero is a
+    # Eqs. 23-24: the PID laws feed back -k·e; a negative gain is positive feedback. Zero is a
     # legal choice (a PD or PI controller); so is a zero fuzzy scale (no scheduling).
     pid_why = "a negative PID gain is positive feedback"
     for key in ("kp0", "ki0", "kd0"):
@@ -407,7 +408,7 @@ def _check_values(checks: _Checks, c: dict) -> dict:
         checks, "controller.output_scale", ctrl["output_scale"], channels, ("h_p", "h_i", "h_d"),
         ">= 0", scale_why,
     )
-    # SPEC §4, eqs. 25-26: the backstepping's Lyapunov argument needs every gain positive.
+    # Eqs. 25-26: the backstepping's Lyapunov argument needs every gain positive.
     bs_why = "the backstepping law is stable only for positive gains"
     bs = ctrl["backstepping"]
     for key in ("c_theta", "c_psi"):
@@ -468,11 +469,12 @@ MAX_TANGENT_SPAN = 1e15
 
 
 def _check_path_tangent(checks: _Checks, c: dict) -> None:
-    """The guidance needs ||p'(s)|| > 0 and a non-vertical tangent (SPEC §2-3: ψp = atan2(y',
-    x') and ṡ divides by ||p'||), checked numerically on the path (its tangent from
-    ``jax.jvp``, as the loop takes it) at ``TANGENT_CHECK_POINTS`` values of s from
-    initial.s - 1 to the farthest a virtual point moving at the desired speed, on a path of
-    unit speed, gets in the run, and at least one revolution of the periodic paths."""
+    """The guidance needs ||p'(s)|| > 0 and a non-vertical tangent (the path frame's
+    ψp = atan2(y', x'), eqs. 5-7, and ṡ, eq. 13, divides by ||p'||), checked numerically on
+    the path (its tangent from ``jax.jvp``, as the loop takes it) at ``TANGENT_CHECK_POINTS``
+    values of s from initial.s - 1 to the farthest a virtual point moving at the desired speed,
+    on a path of unit speed, gets in the run, and at least one revolution of the periodic
+    paths."""
     import jax
     import jax.numpy as jnp
 
@@ -562,8 +564,8 @@ def _check_fuzzy_parameters(checks: _Checks, fz: dict, out: dict) -> None:
 
     Centres (rows e, ec / dkp, dki, dkd; one column per set) must ascend strictly, since a
     triangle's feet are its neighbours' centres, and lie inside the variable's universe
-    (SPEC §5); widths are Gaussian sigmas (> 0, family "gaussian" only); rules are consequent
-    weights in [0, 1], indexed [output, e-set, ec-set, output-set].
+    (docs/model.md, 'Fuzzy gain scheduler'); widths are Gaussian sigmas (> 0, family "gaussian"
+    only); rules are consequent weights in [0, 1], indexed [output, e-set, ec-set, output-set].
     """
     n = out["sets"]
     labels = LABELS_7 if n == 7 else LABELS_5
@@ -625,7 +627,7 @@ def _check_fuzzy_parameters(checks: _Checks, fz: dict, out: dict) -> None:
 
 
 def validate(config: dict, source: str = "<scenario>") -> dict:
-    """Check a scenario configuration (SPEC §9) and return it with every default filled in.
+    """Check a scenario configuration and return it with every default filled in.
 
     Args:
         config: a table as read from a scenario file; tuples and NumPy/JAX arrays are accepted
@@ -866,8 +868,8 @@ def load_config(
 def load_scenario(
     path: str | os.PathLike, *, duration: float | None = None, overrides: dict | None = None
 ) -> Scenario:
-    """Read, check and build the ``Scenario`` of a scenario file (SPEC §9) or of a shipped
-    scenario's name: ``load_scenario("ellipse_fuzzy", duration=60.0,
+    """Read, check and build the ``Scenario`` of a scenario file (docs/scenario-file.md) or of
+    a shipped scenario's name: ``load_scenario("ellipse_fuzzy", duration=60.0,
     overrides={"controller.kp0": [1.0, 2.0, 2.0]})``. Arguments as :func:`load_config`."""
     return build_scenario(load_config(path, duration=duration, overrides=overrides))
 

@@ -19,7 +19,8 @@ except ModuleNotFoundError:  # Python 3.10: the same parser, packaged separately
     import tomli as tomllib
 
 SUFFIX = ".toml"
-# The shipped files with the defaults before the calibration of issue 16, by name
+# The shipped files with the defaults before the calibration
+# (experiments/calibration/paper.toml), by name
 # ``previous/<name>`` (e.g. ``jaxauv simulate previous/tanh_pid2 --out DIR``).
 PREVIOUS = "previous"
 

@@ -11,7 +11,7 @@ hash that XLA compiles separately, and a dozen of them would triple the compile 
 
 The models (each optional, ``None`` = off):
 
-- :class:`PaperDisturbanceUncertainty`: the paper's disturbance (eq. 21, SPEC §7) with uniform
+- :class:`PaperDisturbanceUncertainty`: the paper's disturbance (eq. 21) with uniform
   random amplitude a, frequency ω, phase φ, onset t_on, duration t_off − t_on and an overall
   scale of the coefficients c;
 - :class:`CurrentUncertainty`: an added first-order Gauss–Markov ocean-current load
