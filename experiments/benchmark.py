@@ -1,4 +1,4 @@
-"""Benchmark of the closed loop (issue 4, "Performance"): prints a table and writes
+"""Benchmark of the closed loop (docs/performance.md): prints a table and writes
 ``experiments/results/benchmark.json``.
 
     python experiments/benchmark.py            # the full run (about 10 minutes on 2 cores)
@@ -267,7 +267,7 @@ def part_numpy(batches, steps, repeats) -> list[dict]:
 
 
 def skfuzzy_controller():
-    """The paper's scheduler (SPEC §5) in scikit-fuzzy's control API: 7 triangles per
+    """The paper's scheduler (its §3.3) in scikit-fuzzy's control API: 7 triangles per
     variable, 49 rules with three consequents, min/max Mamdani, centroid on 101 points."""
     import numpy as np
     import skfuzzy as fuzz

@@ -1,6 +1,6 @@
-"""Study: gradient tuning of the paper's fuzzy PID with an inaccurate model (issue 5).
+"""Study: gradient tuning of the paper's fuzzy PID with an inaccurate model (docs/tuning.md).
 
-From the paper-style defaults (SPEC §8), on the tanh (case-1 model) and ellipse (case-2 model)
+From the paper-style defaults, on the tanh (case-1 model) and ellipse (case-2 model)
 examples, tune (a) the initial gains, (b) gains + fuzzy scales + membership functions,
 (c) (b) + rule consequents; compare with the untuned fuzzy PID, with a derivative-free
 evolution strategy at the same number of simulated training runs, and with PID 1 (nominal,
@@ -12,9 +12,9 @@ exact model), all on the same held-out realisations of the full horizon.
 Design (the library does the work: optimize.tune, optimize.evolution_strategy,
 optimize.held_out):
 
-- the tuned controller uses the smooth centre-of-sets defuzzifier (SPEC §5's surrogate) on
-  the paper's triangular sets, trained and evaluated as such; the paper's Mamdani centroid
-  is reported untuned beside it;
+- the tuned controller uses the smooth centre-of-sets defuzzifier (a surrogate; docs/model.md,
+  'Fuzzy gain scheduler') on the paper's triangular sets, trained and evaluated as such; the
+  paper's Mamdani centroid is reported untuned beside it;
 - training: fresh batches of B = 16 realisations of an 80 s horizon (stream 0), the default
   uncertainty of jaxauv.uncertainty (disturbance amplitude, phase and scale, ±10 % model
   error, initial-state spread) with the disturbance onset drawn in [10, 40] s so that the

@@ -1,4 +1,4 @@
-"""A straightforward NumPy closed loop of the paper's ellipse fuzzy PID, written from SPEC.md.
+"""A straightforward NumPy closed loop of the paper's ellipse fuzzy PID, written from docs/model.md.
 
 The speed baseline of ``experiments/benchmark.py``: what a careful engineer writes in NumPy
 without JAX. It does not import ``jaxauv``; ``tests/test_baselines.py`` checks it computes the
@@ -7,8 +7,8 @@ same numbers as ``jaxauv.simulate``, so the benchmark compares equal computation
 Honest, not crippled: the batch is vectorised (each state component is an array of shape
 (B,), contiguous), the time loop is Python, and everything loop-invariant is computed once
 (the rule table's index sets, the 101-point output grids and their memberships, model
-products). Both defuzzifiers of SPEC §5: the 101-point discrete centroid ("centroid") and
-the continuous centroid of the triangular sets ("exact").
+products). Both defuzzifiers of docs/model.md ('Fuzzy gain scheduler'): the 101-point
+discrete centroid ("centroid") and the continuous centroid of the triangular sets ("exact").
 
 Usage::
 
@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-# SPEC §1, Table 6.
+# The paper's Table 6.
 NOMINAL = {
     "W": 10690.9, "GML": 0.0065,
     "m11": 1116.0, "m22": 2133.0, "m33": 2133.0, "m55": 4061.0, "m66": 4061.0,
@@ -34,7 +34,8 @@ CASE2 = {
     "d11": 0.55, "d22": 1.00, "d33": 1.00, "d55": 0.80, "d66": 0.80,
 }
 
-# SPEC §5 rule tables, rows = e (NB..PB), columns = ec; entries are output set indices 0..6.
+# The paper's rule tables (Tables 2-4), rows = e (NB..PB), columns = ec; entries are output set
+# indices 0..6.
 _LABELS = ("NB", "NM", "NS", "ZE", "PS", "PM", "PB")
 _RULES = (
     # dkp
@@ -54,7 +55,7 @@ OUTPUT_UNIVERSE = np.array([[0.0, 3.0], [-0.005, 0.005], [-1.0, 4.0]])
 
 def _triangles(centres: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Grades (..., 7) of x (...) in 7 triangles with feet at the neighbouring centres;
-    the end sets are shoulders (SPEC §5, inputs clipped to the universe beforehand)."""
+    the end sets are shoulders (inputs clipped to the universe beforehand)."""
     x = x[..., None]
     prev = np.concatenate([centres[:1] - 1.0, centres[:-1]])
     nxt = np.concatenate([centres[1:], centres[-1:] + 1.0])
@@ -66,11 +67,12 @@ def _triangles(centres: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 
 class EllipseFuzzyPID:
-    """The paper's Example 2 (SPEC §8) under the fuzzy PID with the case-2 model.
+    """The paper's Example 2 under the fuzzy PID with the case-2 model.
 
-    Defaults are SPEC §8's, the initial gains ``kp0``, ``ki0``, ``kd0`` (u, θ, ψ) its first
-    choice (jaxauv's reference defaults are calibrated: pass them to compare with jaxauv);
-    ``defuzz`` is "centroid" (101 points) or "exact".
+    Defaults are the settings of docs/model.md, the initial gains ``kp0``, ``ki0``, ``kd0``
+    (u, θ, ψ) the previous defaults, chosen before the calibration (jaxauv's reference defaults
+    are calibrated: pass them to compare with jaxauv); ``defuzz`` is "centroid" (101 points) or
+    "exact".
     """
 
     def __init__(self, defuzz: str = "centroid", T: float = 0.05, resolution: int = 101,
@@ -87,7 +89,7 @@ class EllipseFuzzyPID:
         masses = np.array([p["m11"], p["m22"], p["m33"], p["m55"], p["m66"]])
         self.dist_force = np.array([-0.5, 0.02, 0.02, -0.15, -0.15]) * masses
         self.window, self.dist_a, self.dist_omega = (70.0, 140.0), 0.1, 0.2
-        # Initial gains (u, θ, ψ) as given, and the fuzzy scales (SPEC §8).
+        # Initial gains (u, θ, ψ) as given, and the fuzzy scales (the reference defaults).
         self.k0 = np.stack([np.asarray(kp0, float), np.asarray(ki0, float),
                             np.asarray(kd0, float)], axis=-1)  # (channel, (kp, ki, kd))
         self.out_scale = np.array([[0.05] * 3, [1.0] * 3, [1.0] * 3])
@@ -107,7 +109,7 @@ class EllipseFuzzyPID:
         )  # (3, m, 7)
         self.midpoint = OUTPUT_UNIVERSE.mean(axis=1)
 
-    # -- path and guidance (SPEC §2–3) -------------------------------------------------
+    # -- path and guidance (eqs. 5–7, 10–15) -------------------------------------------
 
     def guidance(self, x, y, z, s, full: bool):
         """Errors (xe, ye, ze), ṡ and, if ``full``, (χd, υd)."""
@@ -136,7 +138,7 @@ class EllipseFuzzyPID:
         ups_d = np.arcsin(np.clip(-rz, -1.0, 1.0))
         return (xe, ye, ze), s_dot, chi_d, ups_d
 
-    # -- plant (SPEC §1) ------------------------------------------------------------------
+    # -- plant (eqs. 2–3) -----------------------------------------------------------------
 
     def dynamics(self, X, tau, tw):
         p = self.plant
@@ -163,7 +165,7 @@ class EllipseFuzzyPID:
             return np.zeros_like(self.dist_force)
         return self.dist_force * (1.0 + self.dist_a * math.sin(self.dist_omega * t))
 
-    # -- fuzzy scheduler (SPEC §5) -----------------------------------------------------
+    # -- fuzzy scheduler (Tables 2–5) --------------------------------------------------
 
     def strengths(self, e, ec):
         """Output-set activations (..., 3, 7) of the clipped inputs e, ec (...)."""
@@ -218,7 +220,7 @@ class EllipseFuzzyPID:
         W = self.strengths(e, ec)
         return self.exact_centroid(W) if self.defuzz == "exact" else self.discrete_centroid(W)
 
-    # -- closed loop (SPEC §4, §6) ------------------------------------------------------
+    # -- closed loop (eqs. 16–19; docs/model.md, 'Discretisation in time') -------------
 
     def run(self, initial_states: np.ndarray, n_samples: int, s0: float = 0.0) -> dict:
         """Run B realisations for ``n_samples`` samples from ``initial_states`` (B, 10).
@@ -255,7 +257,7 @@ class EllipseFuzzyPID:
                 -(md["m33"] - md["m11"]) * u * w + md["d55"] * q + mwr * sth + md["m55"] * a[1],
                 (md["m22"] - md["m11"]) * u * v + md["d66"] * r + md["m66"] * a[2],
             )
-            # RK4 of (X, s) with τ held; ṡ from guidance at each stage (SPEC §6).
+            # RK4 of (X, s) with τ held; ṡ from guidance at each stage.
             tw0 = self.disturbance(t)
             tw_half, tw1 = self.disturbance(t + 0.5 * T), self.disturbance(t + T)
             k1 = (self.dynamics(X, tau, tw0), s_dot)
