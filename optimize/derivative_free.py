@@ -57,7 +57,7 @@ from optimize.training import (
     MAX_STEPS,
     TuneResult,
     _check_counts,
-    _check_fingerprint,
+    check_fingerprint,
     _checked_state,
     _fields,
     _note,
@@ -384,7 +384,7 @@ def tune_derivative_free(
     if resume and path is not None and path.exists():
         template_val = _validation_template(validation_size)
         meta = ckpt.read_meta(path)
-        _check_fingerprint(meta["fingerprint"], fingerprint, path)
+        check_fingerprint(meta["fingerprint"], fingerprint, path)
         trees, meta = ckpt.load(path, {
             "strategy": es_state, "best": best,
             "validation_before": template_val, "validation_best": template_val,
