@@ -87,10 +87,11 @@ DEFAULTS: dict[str, Any] = {
         "kind": "fuzzy_pid",
         "model": "case1",
         # Initial gains and backstepping gains: calibrated to the paper's printed numbers
-        # (experiments/calibration/paper.toml); the gains chosen before the calibration are
+        # (experiments/calibration/paper.toml; kp0 and ki0 refitted by paper_robust.toml with
+        # a larger Monte Carlo term); the gains chosen before the calibration are
         # PREVIOUS_CONTROLLER.
-        "kp0": [0.666, 0.8758, 3.844],
-        "ki0": [0.00337, 0.004845, 0.0004327],
+        "kp0": [0.7438, 1.288, 3.805],
+        "ki0": [0.004348, 0.004062, 0.0004879],
         "kd0": [0.1584, 4.644, 2.038],
         "input_scale": [[1.0, 1.0], [1.0, 1.0], [1.0, 1.0]],
         "output_scale": [[0.05, 0.05, 0.05], [1.0, 1.0, 1.0], [1.0, 1.0, 1.0]],

@@ -388,10 +388,13 @@ def _log_distance(a: dict, b: dict) -> dict:
 
 
 def _fit_stability(calibrations: dict) -> list[str]:
-    """How far apart the first two calibrations are, entry by entry."""
+    """How far apart the first two calibrations of the same parameters are, entry by entry."""
     names = list(calibrations)
-    if len(names) < 2:
+    pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1:]
+             if set(calibrations[a]["parameters"]) == set(calibrations[b]["parameters"])]
+    if not pairs:
         return []
+    names = pairs[0]
     d = _log_distance(calibrations[names[0]]["parameters"], calibrations[names[1]]["parameters"])
     worst = max(d["per_parameter"], key=d["per_parameter"].get)
     return [
@@ -431,16 +434,44 @@ def calibration(calibrations: dict) -> str | None:
             f"{t['total']:.3f} | {fails} |"
         )
     names = list(calibrations)
+    lines += _refits(calibrations)
     lines += ["", "| parameter | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
-    for k in calibrations[names[0]]["parameters"]:
+    keys = list(dict.fromkeys(k for n in names for k in calibrations[n]["parameters"]))
+    for k in keys:
         cells = [
             np.array2string(
                 np.asarray(calibrations[n]["parameters"][k]), precision=4, separator=", "
             )
+            if k in calibrations[n]["parameters"] else "— (not fitted)"
             for n in names
         ]
         lines.append(f"| {k} | " + " | ".join(cells) + " |")
     return _join(lines + _fit_stability(calibrations))
+
+
+def _starts_from(later: dict, earlier: dict) -> bool:
+    """Whether ``later`` started from ``earlier``'s result: each of its parameters' start
+    equal to ``earlier``'s fitted value (to the 4 significant digits files are written with)
+    or, where ``earlier`` did not fit it, free to be anything."""
+    start, fitted = later["start"]["parameters"], earlier["parameters"]
+    shared = [k for k in start if k in fitted]
+    return bool(shared) and all(
+        np.allclose(np.asarray(start[k], float), np.asarray(fitted[k], float), rtol=1e-3)
+        for k in shared
+    )
+
+
+def _refits(calibrations: dict) -> list[str]:
+    """A sentence per calibration that started from another's result (a second stage)."""
+    lines = []
+    for later, c in calibrations.items():
+        for earlier, e in calibrations.items():
+            if earlier != later and _starts_from(c, e):
+                fitted = ", ".join(c["parameters"])
+                lines += ["", f"{later} starts from {earlier}'s result and refits {fitted}; "
+                          f"every other setting keeps {earlier}'s value."]
+                break
+    return lines
 
 
 # ----------------------------------------------------------------------------- backstepping
