@@ -57,6 +57,16 @@ def _computations(hlo: str) -> dict[str, list[str]]:
     return out
 
 
+def _source_label(name: str) -> str:
+    """A source file as the report names it: its path in the repository when it is there
+    (``jaxauv/plant.py``, ``jaxauv/fuzzy/_derivatives.py``), else its file name."""
+    path = Path(name)
+    try:
+        return path.resolve().relative_to(HERE.parent).as_posix()
+    except ValueError:
+        return path.name
+
+
 def _frame_files(hlo: str) -> dict[int, str]:
     """Stack-frame id -> the source file of that frame, from the module's metadata tables."""
     tables = {name: {} for name in _TABLES}
@@ -71,7 +81,7 @@ def _frame_files(hlo: str) -> dict[int, str]:
             continue
         fields = dict(re.findall(r"(\w+)=(\d+)", row.group(2)))
         tables[table][int(row.group(1))] = fields or row.group(2).strip('"')
-    files = {i: Path(name).name for i, name in tables["FileNames"].items()}
+    files = {i: _source_label(name) for i, name in tables["FileNames"].items()}
     locations = {i: files.get(int(f["file_name_id"]), "?")
                  for i, f in tables["FileLocations"].items()}
     return {i: locations.get(int(f["file_location_id"]), "?")

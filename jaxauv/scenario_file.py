@@ -32,12 +32,12 @@ except ModuleNotFoundError:  # Python 3.10: the same parser, packaged separately
 
 # The universes are the paper's (SPEC §5), fixed: tuned centres must stay inside them.
 from jaxauv.fuzzy import (
-    _PAPER_INPUT_UNIVERSE,
-    _PAPER_OUTPUT_UNIVERSE,
     DEFUZZ_METHODS,
     FAMILIES,
     LABELS_5,
     LABELS_7,
+    PAPER_INPUT_UNIVERSE,
+    PAPER_OUTPUT_UNIVERSE,
     TNORMS,
 )
 from jaxauv.params import CASE_FACTORS, NOMINAL_VALUES, PARAM_NAMES
@@ -568,7 +568,7 @@ def _check_fuzzy_parameters(checks: _Checks, fz: dict, out: dict) -> None:
     n = out["sets"]
     labels = LABELS_7 if n == 7 else LABELS_5
     family = fz["family"]
-    universes = {"input": _PAPER_INPUT_UNIVERSE, "output": _PAPER_OUTPUT_UNIVERSE}
+    universes = {"input": PAPER_INPUT_UNIVERSE, "output": PAPER_OUTPUT_UNIVERSE}
     rows_of = {"input": _FUZZY_INPUTS, "output": _FUZZY_OUTPUTS}
     for side in ("input", "output"):
         rows = rows_of[side]

@@ -117,7 +117,8 @@ def test_gain_gradient_keeps_only_the_schedulers_partials(defuzz):
     18 values per lane, not its intermediates (2,220 for the exact centroid through the general
     rules): a gradient that fell back to those would still be right, and this would notice."""
     files = residuals.by_file(residuals.saved_residuals(defuzz))
-    assert files["jaxauv/fuzzy.py"] == 18, files
+    scheduler = sum(count for name, count in files.items() if name.startswith("jaxauv/fuzzy/"))
+    assert scheduler == 18, files
 
 
 @pytest.mark.slow  # a subprocess that compiles and profiles two gradients
@@ -137,4 +138,4 @@ def test_profile_loops_attributes_the_gradients_two_loops(controller):
     loops = {line.split(":")[0]: line for line in lines if line.startswith("loop ")}
     assert set(loops) == {"loop 0", "loop 1"}, result.stdout
     assert "plant.py" in loops["loop 0"] and "plant.py" in loops["loop 1"], result.stdout
-    assert ("fuzzy.py" in loops["loop 0"]) == (controller == "fuzzy"), result.stdout
+    assert ("jaxauv/fuzzy/" in loops["loop 0"]) == (controller == "fuzzy"), result.stdout

@@ -192,8 +192,8 @@ def test_decoded_parameters_are_valid_for_any_raw_values(setup, data):
         raw[n] = jnp.asarray(data.draw(hnp.arrays(np.float64, np.shape(raw[n]),
                                                   elements=elements), label=n))
     values = _decode(space, raw, mask)
-    for side, universe in (("input", fuzzy._PAPER_INPUT_UNIVERSE),
-                           ("output", fuzzy._PAPER_OUTPUT_UNIVERSE)):
+    for side, universe in (("input", fuzzy.PAPER_INPUT_UNIVERSE),
+                           ("output", fuzzy.PAPER_OUTPUT_UNIVERSE)):
         centres = np.asarray(values[f"{side}_centres"])
         assert np.all(np.diff(centres, axis=-1) > 0), centres  # strictly ascending
         np.testing.assert_array_equal(centres[:, 0], np.array(universe)[:, 0])  # ends fixed

@@ -1,0 +1,257 @@
+"""The hand-written derivative rules of the fuzzy scheduler.
+
+What they compute: the same derivatives JAX's autodiff gives for the primal code of the other
+modules (each is tested against it, and against one-sided differences at kinks and ties),
+written so that reverse mode is elementwise and stores little.
+
+- The output set strengths with a rule table (``_inference.supported_strengths``): each
+  W_j = max over its rules of activation * weight moves with its largest term, equal largest
+  terms sharing alike, as the derivative of ``jnp.max`` does; the tangent is a masked sum of
+  the terms' tangents, so its transpose is one select per term.
+- The exact triangular centroid's interval integrals (``_defuzzify.interval_integrals``):
+  the aggregated set depends on the strengths only on its plateaus, and the limits move the
+  integrals by the set's value there (Leibniz), so the tangent is a few products.
+- The whole scheduler (``_scheduler.scheduled``): where the fuzzy system is a constant
+  (tuning gains, initial states, disturbances: anything but the memberships and rules), each
+  increment depends on its own element's e and ec only, so its tangent is
+  ∂/∂e · de + ∂/∂ec · dec, with the six partials per element computed in the forward pass and
+  kept as the only residuals; for the exact centroid of triangular sets with a rule table the
+  partials are written out (``_exact_slopes``). Where a membership or rule leaf moves, the two
+  rules above differentiate everything.
+
+Why they exist: the autodiff of the unrolled maxima and of the piecewise integrals compiles,
+through the closed loop, to reverse passes several to tens of times slower than the forward
+pass, and a gradient through the scheduler would otherwise keep over 2,000 intermediates per
+lane and sample where these keep 18.
+
+The ``custom_jvp`` functions are declared beside their primal code, so each module's
+semantics read without their derivatives; this module attaches the rules (``defjvp``) and
+``jaxauv.fuzzy`` imports it, so the rules are in place before any of them runs.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.custom_derivatives import SymbolicZero
+
+from jaxauv._lanes import rows
+from jaxauv.fuzzy._defuzzify import (
+    assemble,
+    interval_integrals,
+    interval_knots,
+    interval_mu,
+    midpoint,
+    piecewise_integrals,
+    safe_ratio,
+    triangle_layout,
+)
+from jaxauv.fuzzy._inference import supported_strengths
+from jaxauv.fuzzy._rules import set_terms, t_norm
+from jaxauv.fuzzy._scheduler import evaluate, scheduled
+from jaxauv.fuzzy._sets import input_grades
+from jaxauv.fuzzy._system import FuzzySystem
+
+# ---------------------------------------------------------------------------------------
+# The output set strengths with a rule table
+
+
+def _rule_rows(activations: jax.Array) -> np.ndarray:
+    """The (n, n) activation arrays of (n, n, *query) as an object array, split off by one
+    ``lax.split``."""
+    n = activations.shape[0]
+    flat = rows(activations.reshape((n * n,) + activations.shape[2:]))
+    table = np.empty((n, n), dtype=object)
+    for k, row in enumerate(flat):
+        table[divmod(k, n)] = row
+    return table
+
+
+def _max_sharing_ties(terms: list, slopes: list[list], zero: jax.Array):
+    """The max of ``terms`` and, for each list of per-term ``slopes``, the mean of the slopes of
+    the terms equal to it (the derivative ``jnp.max`` gives: equal largest terms share alike).
+    ``zero`` (no terms: an output set no rule names) for both."""
+    if not terms:
+        return zero, [zero for _ in slopes]
+    best = functools.reduce(jnp.maximum, terms)
+    ties = [term == best for term in terms]
+    count = functools.reduce(jnp.add, [zero + tie for tie in ties])
+    means = [
+        functools.reduce(jnp.add, [jnp.where(t, s, 0.0) for t, s in zip(ties, row, strict=True)])
+        / count
+        for row in slopes
+    ]
+    return best, means
+
+
+@functools.partial(supported_strengths.defjvp, symbolic_zeros=True)
+def _supported_strengths_jvp(rule_support, tnorm, primals, tangents):
+    """Each W_j moves with its largest term, equal largest terms sharing alike (as the
+    derivative of ``jnp.max`` does, and central differences across that kink): the tangent is
+    a masked sum of the terms' tangents, so its transpose (what a gradient runs) is one
+    select per term. (The autodiff of the unrolled maxima compiles several times slower
+    through the closed loop; a chain of selects transposes to a chain as long as the rule
+    list; a one-hot matrix form runs its transpose tens of times slower than the forward.)
+    The activations move as ``jax.jvp`` of the t-norm says (for min, ties share alike)."""
+    mu_e, mu_ec, rules = primals
+    d_e, d_ec, d_rules = (None if type(t) is SymbolicZero else t for t in tangents)
+    table = np.asarray(rule_support)
+    # The activations' tangent as one (n, n, *query) array, its rows split off by one split
+    # (the transpose of a split is one concatenate, where that of n * n slices pads each back
+    # to the full shape and adds them all); the primal rows by slicing, which fuses better.
+    d_act = None
+    if d_e is not None or d_ec is not None:
+        d_e = jnp.zeros_like(mu_e) if d_e is None else d_e
+        d_ec = jnp.zeros_like(mu_ec) if d_ec is None else d_ec
+        outer = lambda a, b: t_norm(tnorm, a[:, None], b[None, :])  # noqa: E731
+        d_act = _rule_rows(jax.jvp(outer, (mu_e, mu_ec), (d_e, d_ec))[1])
+    zero = jnp.zeros_like(t_norm(tnorm, mu_e[0], mu_ec[0]) * rules[0, 0, 0, 0])
+    values, slopes = [], []
+    for o, j, members, activations, terms in set_terms(table, tnorm, mu_e, mu_ec, rules):
+        term_slopes = []
+        for act, (a, b) in zip(activations, members, strict=True):
+            parts = []
+            if d_act is not None:
+                parts.append(d_act[a, b] * rules[o, a, b, j])
+            if d_rules is not None:
+                parts.append(act * d_rules[o, a, b, j])
+            term_slopes.append(functools.reduce(jnp.add, parts) if parts else zero)
+        best, (slope,) = _max_sharing_ties(terms, [term_slopes], zero)
+        values.append(best)
+        slopes.append(slope)
+    shape = (3, table.shape[-1]) + zero.shape
+    return jnp.stack(values).reshape(shape), jnp.stack(slopes).reshape(shape)
+
+
+# ---------------------------------------------------------------------------------------
+# The exact triangular centroid's interval integrals
+
+
+def _plateau_tangents(knots, dw_a, dw_b):
+    """The interval integrals' tangents for fixed limits: mu = w_a on [k0, k1], w_b on [k3, k4]."""
+    k0, k1, _, k3, k4 = knots
+    area = (k1 - k0) * dw_a + (k4 - k3) * dw_b
+    moment = 0.5 * (k1 * k1 - k0 * k0) * dw_a + 0.5 * (k4 * k4 - k3 * k3) * dw_b
+    return area, moment
+
+
+@interval_integrals.defjvp
+def _interval_integrals_jvp(primals, tangents):
+    """mu depends on w_a only on g_a's plateau [k0, k1] (where mu = w_a), on w_b only on g_b's
+    plateau [k3, k4], and the limits move the integrals by mu there (Leibniz). Written as
+    products with the tangents, so the reverse pass is elementwise too (the autodiff of the
+    piecewise sum, through every knot, compiles to a loop far slower than the forward)."""
+    w_a, w_b, t_lo, t_hi = primals
+    knots = interval_knots(*primals)
+    k0, _, _, _, k4 = knots
+    f_lo, f_hi = interval_mu(w_a, w_b, t_lo), interval_mu(w_a, w_b, t_hi)
+    dw_a, dw_b, dt_lo, dt_hi = tangents
+    area, moment = _plateau_tangents(knots, dw_a, dw_b)
+    area = area + f_hi * dt_hi - f_lo * dt_lo
+    moment = moment + (k4 * f_hi) * dt_hi - (k0 * f_lo) * dt_lo
+    return piecewise_integrals(w_a, w_b, knots), (area, moment)
+
+
+# ---------------------------------------------------------------------------------------
+# The whole scheduler, for a constant fuzzy system
+
+
+@functools.partial(scheduled.defjvp, symbolic_zeros=True)
+def _scheduled_jvp(primals, tangents):
+    """Where the fuzzy system is a constant (tuning gains, a Monte Carlo gradient), each
+    increment depends on its own element's e and ec only, so its tangent is
+    (∂/∂e) de + (∂/∂ec) dec with both partials elementwise arrays computed in the forward
+    pass: a gradient then keeps those 2 x 3 values per element instead of the scheduler's
+    intermediates (over 2,000 per lane and sample in the closed loop), and its backward step
+    is six products. For the exact centroid of triangular sets with a rule table the
+    partials are written out (``_exact_slopes``); otherwise they are forward-mode tangents.
+    Where a leaf of the system moves too, the general rules (the set strengths' and the
+    intervals' JVPs) differentiate everything."""
+    system, e, ec = primals
+    _, d_e, d_ec = tangents
+    is_zero = lambda t: type(t) is SymbolicZero  # noqa: E731
+    leaves, tree = jax.tree_util.tree_flatten(primals)
+    d_leaves = jax.tree_util.tree_leaves(tangents, is_leaf=is_zero)
+    moving = [i for i, t in enumerate(d_leaves) if not is_zero(t)]
+    if any(i < len(leaves) - 2 for i in moving):  # a leaf of the system moves
+
+        def of_moving(*values):  # the still leaves stay constants: their tangents no work
+            full = list(leaves)
+            for i, v in zip(moving, values, strict=True):
+                full[i] = v
+            return evaluate(*jax.tree_util.tree_unflatten(tree, full))
+
+        return jax.jvp(of_moving, [leaves[i] for i in moving], [d_leaves[i] for i in moving])
+    if system.defuzz == "exact" and system.family == "triangular" and system.rule_support:
+        out, slopes = _exact_slopes(system, e, ec)
+    else:
+        of_inputs = lambda a, b: evaluate(system, a, b)  # noqa: E731
+        one, zero = jnp.ones_like(e), jnp.zeros_like(e)
+        out, slope_e = jax.jvp(of_inputs, (e, ec), (one, zero))
+        slopes = (slope_e, jax.jvp(of_inputs, (e, ec), (zero, one))[1])
+    moved = [(slope, d) for slope, d in zip(slopes, (d_e, d_ec), strict=True) if not is_zero(d)]
+    if not moved:
+        return out, jnp.zeros_like(out)
+    # Output by output, so that the transpose is elementwise too (no sum over a leading axis).
+    return out, jnp.stack(
+        [functools.reduce(jnp.add, [slope[o] * d for slope, d in moved]) for o in range(len(out))]
+    )
+
+
+def _tnorm_partials(tnorm: str, a: jax.Array, b: jax.Array):
+    """∂/∂a and ∂/∂b of the t-norm, as ``jax.jvp`` gives them (min: ties share alike)."""
+    if tnorm == "min":
+        on_a = jnp.where(a < b, 1.0, jnp.where(a == b, 0.5, 0.0))
+        return on_a, 1.0 - on_a
+    return b, a
+
+
+def _exact_slopes(system: FuzzySystem, e: jax.Array, ec: jax.Array):
+    """The exact triangular centroid (3, *query) of a rule-table system and its partials with
+    respect to e and to ec, written out: the derivatives ``jax.jvp`` gives through the
+    strengths' and the intervals' JVP rules above, at a fraction of forward mode's cost
+    through those rules."""
+    table = np.asarray(system.rule_support)
+    one = jnp.ones_like(e)
+    (mu_e, mu_ec), (s_e, s_ec) = jax.jvp(
+        lambda a, b: input_grades(system, a, b), (e, ec), (one, one)
+    )
+    rules = system.rules
+    zero = jnp.zeros_like(mu_e[0])
+    strengths, on_e, on_ec = [], [], []
+    for o, j, members, _, terms in set_terms(table, system.tnorm, mu_e, mu_ec, rules):
+        slopes_e, slopes_ec = [], []
+        for a, b in members:
+            da, db = _tnorm_partials(system.tnorm, mu_e[a], mu_ec[b])
+            slopes_e.append(da * s_e[a] * rules[o, a, b, j])
+            slopes_ec.append(db * s_ec[b] * rules[o, a, b, j])
+        best, (d_e, d_ec) = _max_sharing_ties(terms, [slopes_e, slopes_ec], zero)
+        strengths.append(best)
+        on_e.append(d_e)
+        on_ec.append(d_ec)
+    shape = (3, table.shape[-1]) + zero.shape
+    W = jnp.stack(strengths).reshape(shape)
+    dWs = [jnp.stack(d).reshape(shape) for d in (on_e, on_ec)]
+
+    layout = triangle_layout(system.output_centres, system.output_universe, W.ndim - 2)
+    # min(W, 1) as in the exact centroid's area and moment, with jnp.minimum's derivative.
+    dWs = [d * _tnorm_partials("min", W, 1.0)[0] for d in dWs]
+    W = jnp.minimum(W, 1.0)
+    knots = interval_knots(W[:, :-1], W[:, 1:], *layout[:2])
+    area, moment = assemble(
+        layout, *piecewise_integrals(W[:, :-1], W[:, 1:], knots), W[:, 0], W[:, -1]
+    )
+    centroid = safe_ratio(moment, area, midpoint(system, W.ndim - 2))
+    ok = area > 0
+    den = jnp.where(ok, area, 1.0)
+    slopes = []
+    for d in dWs:
+        d_area, d_moment = assemble(
+            layout, *_plateau_tangents(knots, d[:, :-1], d[:, 1:]), d[:, 0], d[:, -1]
+        )
+        # safe_ratio's derivative, as jax.jvp of num / den gives it.
+        slopes.append(jnp.where(ok, d_moment / den - d_area * moment / (den * den), 0.0))
+    return centroid, tuple(slopes)
