@@ -1,4 +1,4 @@
-"""Mamdani fuzzy gain scheduler, SPEC §5 (the paper's §3.3, Tables 2–5).
+"""Mamdani fuzzy gain scheduler (the paper's §3.3, Tables 2–5).
 
 Two inputs, the error ``e`` and its change ``ec``, fire a rule base whose consequents are
 fuzzy sets of the three gain increments ``(dkp, dki, dkd)``. Inference is Mamdani: a t-norm

@@ -25,10 +25,10 @@ from jaxauv.fuzzy._inference import aggregate
 from jaxauv.fuzzy._layout import contract, lead
 from jaxauv.fuzzy._system import FuzzySystem
 
-# Points of the composite Simpson rule behind the Gaussian family's "exact" centroid (odd, so
-# the rule applies; 2000 panels make the quadrature error small next to the kinks that min and
-# max put in the aggregated set).
 GAUSSIAN_EXACT_POINTS = 2001
+"""Points of the composite Simpson rule behind the Gaussian family's ``"exact"`` centroid (odd,
+so the rule applies; 2000 panels make the quadrature error small next to the kinks that min
+and max put in the aggregated set)."""
 
 
 def safe_ratio(num: jax.Array, den: jax.Array, fallback: jax.Array) -> jax.Array:

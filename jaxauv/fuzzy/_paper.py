@@ -10,9 +10,11 @@ from jaxauv.fuzzy._rules import as_rule_support, paper_rule_indices
 from jaxauv.fuzzy._sets import crossing_widths, even_centres
 from jaxauv.fuzzy._system import FAMILIES, FuzzySystem, check_choice
 
-# SPEC §5 universes [reconstructed]: (lo, hi) per variable.
-PAPER_INPUT_UNIVERSE = ((-0.3, 0.3), (-1.5, 1.5))  # e, ec
-PAPER_OUTPUT_UNIVERSE = ((0.0, 3.0), (-0.005, 0.005), (-1.0, 4.0))  # dkp, dki, dkd
+# The paper does not print its universes; these reproduce its Table 5 [reconstructed].
+PAPER_INPUT_UNIVERSE = ((-0.3, 0.3), (-1.5, 1.5))
+"""The paper's input universes, (lo, hi) for e and for ec [reconstructed]."""
+PAPER_OUTPUT_UNIVERSE = ((0.0, 3.0), (-0.005, 0.005), (-1.0, 4.0))
+"""The paper's output universes, (lo, hi) for dkp, dki and dkd [reconstructed]."""
 
 
 def paper_system(
@@ -22,12 +24,12 @@ def paper_system(
     defuzz: str = "centroid",
     resolution: int = 101,
 ) -> FuzzySystem:
-    """The paper's fuzzy gain scheduler, SPEC §5 (Tables 2–5).
+    """The paper's fuzzy gain scheduler (its §3.3, Tables 2–5).
 
     Universes [reconstructed]: e [-0.3, 0.3], ec [-1.5, 1.5], dkp [0, 3],
     dki [-0.005, 0.005], dkd [-1, 4] (``PAPER_INPUT_UNIVERSE``, ``PAPER_OUTPUT_UNIVERSE``).
     ``n_sets`` centres evenly spaced from each universe's lower to its upper end; one-hot rules
-    from the SPEC's tables (rows e, columns ec).
+    from the paper's rule tables (rows e, columns ec).
 
     Args:
         family: ``"triangular"`` (the paper's TMF) or ``"gaussian"`` (its "7-valued GMF";

@@ -14,7 +14,8 @@ import numpy as np
 
 from jaxauv.fuzzy._sets import LABELS_7
 
-# SPEC §5 rule tables, rows = e (NB..PB), columns = ec (NB..PB).
+# The paper's rule tables (its §3.3), rows = e (NB..PB), columns = ec (NB..PB) [reconstructed:
+# the orientation for which the worked examples of its §3.3.3 hold].
 _PAPER_RULES_7 = {
     "dkp": """
         PB PB PM PM PS ZE ZE
@@ -54,7 +55,7 @@ def _parse_table(text: str) -> np.ndarray:
 def paper_rule_indices(n_sets: int = 7) -> np.ndarray:
     """(3, n, n) consequent set index per (output, e-set, ec-set) of the paper's rule base.
 
-    ``n_sets=7``: SPEC §5's tables. ``n_sets=5`` [choice; the paper's 5x5 table is
+    ``n_sets=7``: the paper's tables. ``n_sets=5`` [choice; the paper's 5x5 table is
     unprinted]: rows and columns NB, NS, ZE, PS, PB = (0, 2, 3, 4, 6) of the 7x7 tables,
     each 7-level consequent k in {-3..3} mapped to round(2k/3) in {-2..2}.
     """

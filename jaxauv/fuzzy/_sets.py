@@ -18,7 +18,9 @@ from jaxauv.fuzzy._layout import lead
 from jaxauv.fuzzy._system import FAMILIES, FuzzySystem, check_choice, check_system
 
 LABELS_7 = ("NB", "NM", "NS", "ZE", "PS", "PM", "PB")
+"""The seven sets' names, in ascending order of their centres."""
 LABELS_5 = ("NB", "NS", "ZE", "PS", "PB")
+"""The five sets' names, in ascending order of their centres."""
 
 
 def grades(family: str, centres: jax.Array, widths: jax.Array | None, x: jax.Array) -> jax.Array:
@@ -55,7 +57,7 @@ def membership(
     Returns:
         (..., n) grades in [0, 1]. Triangles peak at c_j with feet at c_{j-1} and c_{j+1};
         the first set is 1 for x <= c_0 and the last is 1 for x >= c_{n-1} (shoulders, which
-        for centres spanning the universe and clipped inputs are the SPEC's half triangles).
+        for centres spanning the universe and clipped inputs are the paper's half triangles).
     """
     check_choice("family", family, FAMILIES)
     centres = jnp.moveaxis(jnp.asarray(centres), -1, 0)

@@ -14,8 +14,11 @@ import numpy as np
 from jaxauv._pytree import pytree_dataclass, static_field
 
 FAMILIES = ("triangular", "gaussian")
+"""The membership families, ``FuzzySystem.family``."""
 TNORMS = ("min", "product")
+"""The t-norms that combine a rule's two input grades, ``FuzzySystem.tnorm``."""
 DEFUZZ_METHODS = ("centroid", "exact", "centre_of_sets")
+"""The defuzzifiers, ``FuzzySystem.defuzz`` (see :func:`infer`)."""
 
 
 @pytree_dataclass
