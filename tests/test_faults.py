@@ -23,8 +23,9 @@ import time
 
 import numpy as np
 import pytest
+from _private import _checked_chunk
 
-from jaxauv import cli, monte_carlo, outputs
+from jaxauv import cli, outputs
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[1]
 # Long enough for a loaded CI machine, far below a hang.
@@ -219,8 +220,8 @@ def test_python_entry_points_get_the_same_checks(tmp_path):
 
 def test_an_explicit_chunk_is_capped_at_n():
     per_realisation = lambda: 1 << 20  # noqa: E731
-    assert monte_carlo._checked_chunk(10**12, 4, 1, per_realisation, 1 << 30) == 4
-    assert monte_carlo._checked_chunk(10**12, 5, 2, per_realisation, 1 << 30) == 6
+    assert _checked_chunk(10**12, 4, 1, per_realisation, 1 << 30) == 4
+    assert _checked_chunk(10**12, 5, 2, per_realisation, 1 << 30) == 6
 
 
 def test_an_overflowing_run_is_reported_as_diverged(tmp_path, capsys):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from decimal import Decimal
 
 import jax
@@ -11,7 +12,6 @@ import pytest
 import skfuzzy as fuzz
 from conftest import tree_allclose
 
-from jaxauv._pytree import replace
 from jaxauv.fuzzy import (
     FuzzySystem,
     aggregated_output,

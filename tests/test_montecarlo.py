@@ -19,6 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _private import _mesh, _program, _sampled_chunk_args, _trajectory_fields
 from conftest import tree_allclose
 
 from jaxauv import monte_carlo as mc
@@ -482,13 +483,13 @@ def test_memory_estimate_covers_the_compiled_chunk(controller, current, trajecto
         spec = dataclasses.replace(
             spec, current=unc.CurrentUncertainty(jnp.ones(5), jnp.ones(5))
         )
-    fields = mc._trajectory_fields(trajectories)
+    fields = _trajectory_fields(trajectories)
     downsample = -(-base.n_samples // mc.DEFAULT_TRAJECTORY_POINTS) if fields else 1
     estimate = mc.bytes_per_realisation(base, spec, downsample=downsample, fields=fields)
 
-    size, mesh = 256, mc._mesh(jax.devices()[:1])
-    chunk_args = mc._sampled_chunk_args(base, spec, 0, 1.0, size, mesh)
-    program = mc._program("sampled", mesh, downsample, fields)
+    size, mesh = 256, _mesh(jax.devices()[:1])
+    chunk_args = _sampled_chunk_args(base, spec, 0, 1.0, size, mesh)
+    program = _program("sampled", mesh, downsample, fields)
     memory = program.lower(*chunk_args(0)).compile().memory_analysis()
     used = memory.argument_size_in_bytes + memory.output_size_in_bytes
     used += memory.temp_size_in_bytes

@@ -4,9 +4,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _private import _state_rate
 from scipy.integrate import solve_ivp
 
-from jaxauv.closed_loop import _state_rate, rk4_hold
+from jaxauv.closed_loop import rk4_hold
 from jaxauv.scenario import paper_scenario
 
 HOLD = 0.05  # s, the zero-order-hold interval of the input sequence (the paper's T)

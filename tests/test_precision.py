@@ -13,6 +13,8 @@ import textwrap
 import warnings
 from pathlib import Path
 
+from _private import rearm_float32_warning
+
 import jaxauv
 from jaxauv import precision
 
@@ -20,10 +22,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 SCRIPT = textwrap.dedent(
     """
-    import json, os, warnings
+    import json, os, sys, warnings
     import jax
     import jaxauv
-    from jaxauv import precision
+    sys.path.insert(0, "tests")
+    from _private import rearm_float32_warning
 
     def runs(*durations):
         with warnings.catch_warnings(record=True) as caught:
@@ -34,7 +37,7 @@ SCRIPT = textwrap.dedent(
             tr.state.dtype)
 
     out = {"x64": jax.config.jax_enable_x64, "default": runs(0.5, 1.0)}
-    precision._warned = False
+    rearm_float32_warning()
     os.environ["JAX_ENABLE_X64"] = "0"  # float32 asked for
     out["asked"] = runs(1.5)
     print(json.dumps(out))
@@ -59,7 +62,7 @@ def test_float32_warns_once_unless_asked_for():
 
 
 def test_no_warning_in_float64():
-    precision._warned = False
+    rearm_float32_warning()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         tr = jaxauv.simulate(jaxauv.paper_scenario("ellipse", "pid1", duration=0.75))

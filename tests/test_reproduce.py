@@ -22,6 +22,7 @@ import sys
 
 import numpy as np
 import pytest
+from _private import _figure, _save
 
 from jaxauv import cli, outputs, reproduce
 
@@ -213,9 +214,9 @@ def install_tiny_study(set_attr, label: str = "run") -> None:
 
     def fake_figures(study, tables, out, log=None, stream=None):
         for i, name in enumerate(reproduce.FIGURE_FILES):
-            fig = reproduce._figure(1.0, 1.0)
+            fig = _figure(1.0, 1.0)
             fig.suptitle(f"{label} {i}")
-            reproduce._save(fig, out, name)
+            _save(fig, out, name)
             if os.environ.get(_KILL) == "figure":
                 os.kill(os.getpid(), signal.SIGKILL)
 
