@@ -17,8 +17,9 @@ independent kernels concurrently, so a loop's sum is not its wall time (a change
 the sum can leave the wall time as it was). Compare sums within one run, and for what a
 gradient costs read the first line, the wall time of the forward pass and of reverse mode's
 two parts (``jax.vjp``'s primal-and-residuals pass and the pullback), interleaved.
-The fuzzy scheduler's kernels are attributed to ``fuzzy.py`` as a whole (its JVP rule's
-frames end at the ``custom_jvp`` call).
+Source files are named by their path in the repository. The fuzzy scheduler's kernels are
+attributed to ``jaxauv/fuzzy/_scheduler.py`` as a whole (its JVP rule's frames end at the
+``custom_jvp`` call there).
 """
 
 from __future__ import annotations
