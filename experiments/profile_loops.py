@@ -17,8 +17,9 @@ independent kernels concurrently, so a loop's sum is not its wall time (a change
 the sum can leave the wall time as it was). Compare sums within one run, and for what a
 gradient costs read the first line, the wall time of the forward pass and of reverse mode's
 two parts (``jax.vjp``'s primal-and-residuals pass and the pullback), interleaved.
-The fuzzy scheduler's kernels are attributed to ``fuzzy.py`` as a whole (its JVP rule's
-frames end at the ``custom_jvp`` call).
+Source files are named by their path in the repository. The fuzzy scheduler's kernels are
+attributed to ``jaxauv/fuzzy/_scheduler.py`` as a whole (its JVP rule's frames end at the
+``custom_jvp`` call there).
 """
 
 from __future__ import annotations
@@ -57,6 +58,16 @@ def _computations(hlo: str) -> dict[str, list[str]]:
     return out
 
 
+def _source_label(name: str) -> str:
+    """A source file as the report names it: its path in the repository when it is there
+    (``jaxauv/plant.py``, ``jaxauv/fuzzy/_derivatives.py``), else its file name."""
+    path = Path(name)
+    try:
+        return path.resolve().relative_to(HERE.parent).as_posix()
+    except ValueError:
+        return path.name
+
+
 def _frame_files(hlo: str) -> dict[int, str]:
     """Stack-frame id -> the source file of that frame, from the module's metadata tables."""
     tables = {name: {} for name in _TABLES}
@@ -71,7 +82,7 @@ def _frame_files(hlo: str) -> dict[int, str]:
             continue
         fields = dict(re.findall(r"(\w+)=(\d+)", row.group(2)))
         tables[table][int(row.group(1))] = fields or row.group(2).strip('"')
-    files = {i: Path(name).name for i, name in tables["FileNames"].items()}
+    files = {i: _source_label(name) for i, name in tables["FileNames"].items()}
     locations = {i: files.get(int(f["file_name_id"]), "?")
                  for i, f in tables["FileLocations"].items()}
     return {i: locations.get(int(f["file_location_id"]), "?")
