@@ -407,8 +407,11 @@ def backstepping_evidence(study: Study) -> dict:
 def screened_backstepping(candidates: dict) -> dict:
     """Over a calibration's global candidates (``candidates.json``), per backstepping run:
     how many converged, the smallest MSE/MAE² and the smallest (ln MSE/MSE_p)² + (ln MAE/MAE_p)²
-    against the paper's row (None where the paper prints none)."""
+    against the paper's row (None where the paper prints none). Empty for a calibration that
+    fits no backstepping gain (its candidates all share the same backstepping runs)."""
     out = {}
+    if not {"c_theta", "c_psi", "k"} & set(candidates.get("parameters", ())):
+        return out
     for j, run in enumerate(candidates["runs"]):
         ex, _, c = run.partition("_")
         if c not in ("bs1", "bs2") or ex not in PAPER_TABLES:
