@@ -99,6 +99,7 @@ nav:
   - API reference:
       - jaxauv: api/jaxauv.md
       - optimize: api/optimize.md
+      - jaxauv_cli: api/jaxauv_cli.md
 
 # docs/results is a link to experiments/results: the committed figures and the generated
 # report are shown as they are, never copied.

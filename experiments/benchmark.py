@@ -10,10 +10,11 @@ ended by ``block_until_ready``). The throughput and gradient timings are the bes
 interleaved over the configurations they compare (a slow spell of the shared machine then
 costs each one pass, not all of one); the others are the best of 2 calls:
 
-- throughput of the paper's ellipse fuzzy PID (``jaxauv.summarize_batch``: statistics only) in
-  realisation-steps/s, float64 here and float32 in a subprocess with x64 off, per batch size
-  and defuzzifier ("centroid" = 101-point, "exact"); and float64 at the larger batches with
-  the batch split over the cores as host devices (``shard_map``, a subprocess);
+- throughput of the paper's ellipse fuzzy PID (``jaxauv.simulate_batch`` with
+  ``record=False``: statistics only) in realisation-steps/s, float64 here and float32 in a
+  subprocess with x64 off, per batch size and defuzzifier ("centroid" = 101-point, "exact");
+  and float64 at the larger batches with the batch split over the cores as host devices
+  (``shard_map``, a subprocess);
 - the NumPy baseline (``experiments/baselines/numpy_closed_loop.py``) at the same batch sizes
   (fewer steps: its cost is linear in them) and the ratio;
 - the fuzzy scheduler alone (``jaxauv.fuzzy.infer`` on a batch) against scikit-fuzzy's control
@@ -35,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import os
 import platform
@@ -91,7 +93,7 @@ def machine_info() -> dict:
 def ellipse_batch(defuzz: str, batch: int, steps: int, seed: int = 0, controller: str = "fuzzy"):
     """B paper ellipse fuzzy-PID scenarios (every leaf with axis B), initial states spread
     around the paper's (as a Monte Carlo over initial conditions would). The other leaves are
-    equal across the batch, so ``summarize_batch`` keeps them once. ``controller``: another of
+    equal across the batch, so ``simulate_batch`` keeps them once. ``controller``: another of
     the paper's controllers (``defuzz`` is then unused), for comparisons without the fuzzy
     scheduler."""
     import jax
@@ -182,9 +184,8 @@ def _throughput_rows(batches, steps, passes, prepare, label: str, **extra) -> li
 def part_throughput(batches, steps, passes) -> list[dict]:
     import jaxauv
 
-    return _throughput_rows(
-        batches, steps, passes, lambda s: (jaxauv.summarize_batch, (s,)), "jax"
-    )
+    summaries = functools.partial(jaxauv.simulate_batch, record=False)
+    return _throughput_rows(batches, steps, passes, lambda s: (summaries, (s,)), "jax")
 
 
 def part_sharded(batches, steps, passes) -> list[dict]:
@@ -196,14 +197,15 @@ def part_sharded(batches, steps, passes) -> list[dict]:
     from jax.sharding import Mesh, NamedSharding
     from jax.sharding import PartitionSpec as P
 
-    from jaxauv.closed_loop import shared_leaves, summarize_batch
+    from jaxauv import simulate_batch
+    from jaxauv.closed_loop import shared_leaves
 
     mesh = Mesh(jax.devices(), ("batch",))
 
     def prepare(scenarios):
         shared = shared_leaves(scenarios)  # on the host, before sharding
         run = jax.jit(jax.shard_map(
-            lambda s: summarize_batch(s, False, shared=shared), mesh=mesh,
+            lambda s: simulate_batch(s, False, record=False, shared=shared), mesh=mesh,
             in_specs=P("batch"), out_specs=P("batch"), check_vma=False,
         ))
         return run, (jax.device_put(scenarios, NamedSharding(mesh, P("batch"))),)
@@ -355,15 +357,17 @@ def part_fuzzy(n_jax, n_skfuzzy, repeats) -> list[dict]:
 def part_compile(horizons, batch) -> list[dict]:
     import jax
 
-    from jaxauv.closed_loop import shared_leaves, summarize_batch
+    from jaxauv import simulate_batch
+    from jaxauv.closed_loop import shared_leaves
 
     rows = []
     for mode in MODES:
         for steps in horizons:
             scenarios = ellipse_batch(mode, batch, steps)
             start = time.perf_counter()
-            program = jax.jit(summarize_batch, static_argnames=("checkpoint", "shared"))
-            program.lower(scenarios, False, shared=shared_leaves(scenarios)).compile()  # no cache
+            program = jax.jit(simulate_batch, static_argnames=("checkpoint", "record", "shared"))
+            shared = shared_leaves(scenarios)
+            program.lower(scenarios, False, record=False, shared=shared).compile()  # no cache
             rows.append({"defuzz": mode, "steps": steps, "batch": batch,
                          "compile_seconds": time.perf_counter() - start, "load": os.getloadavg()})
             seconds = rows[-1]["compile_seconds"]
@@ -373,7 +377,7 @@ def part_compile(horizons, batch) -> list[dict]:
 
 def gain_mse(scenarios, checkpoint=False):
     """Each realisation's MSE (B,) as a function of the initial gains {kp, ki, kd} (B, 3),
-    through the public ``summarize_batch``, as a user would write it (the traced gains run
+    through the public ``simulate_batch``, as a user would write it (the traced gains run
     batched, the leaves equal across the batch are kept once)."""
     import jaxauv
 
@@ -381,7 +385,7 @@ def gain_mse(scenarios, checkpoint=False):
         c = scenarios.controller
         controller = dataclasses.replace(c, gains=dataclasses.replace(c.gains, **gains))
         s = dataclasses.replace(scenarios, controller=controller)
-        return jaxauv.summarize_batch(s, checkpoint=checkpoint).mse
+        return jaxauv.simulate_batch(s, checkpoint=checkpoint, record=False).mse
 
     return mse
 

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import pathlib
 import time
 
@@ -41,11 +40,11 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
 
 import optimize  # noqa: E402
-import optimize.cli  # noqa: E402
 from jaxauv import plots as jaxauv_plots  # noqa: E402
 from jaxauv.scenario import paper_config, paper_scenario  # noqa: E402
 from jaxauv.scenario_file import validate  # noqa: E402
 from jaxauv.uncertainty import default_uncertainty  # noqa: E402
+from jaxauv_cli import write_json  # noqa: E402
 from optimize import plots  # noqa: E402
 from optimize.training import TEST_STREAM, prepare_scenario, stream_key  # noqa: E402
 
@@ -226,9 +225,7 @@ def main() -> None:
         "total_seconds": time.perf_counter() - started, "rows": rows,
         "command": "python experiments/tune_paper.py" + (" --quick" if args.quick else ""),
     }
-    # JSON has no NaN: undefined numbers (no valid realisation) are written as null.
-    text = json.dumps(optimize.cli._json_safe(results), indent=2)
-    (out / "results.json").write_text(text + "\n", encoding="utf-8")
+    write_json(out, "results.json", results)  # undefined numbers (no valid run) as null
     (out / "table.md").write_text(markdown_table(rows), encoding="utf-8")
     print(markdown_table(rows))
     print(f"total {results['total_seconds']:.0f} s")

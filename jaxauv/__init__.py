@@ -4,9 +4,6 @@ fuzzy self-tuning PID control (Xiang, Yu, Zhang 2017).
 The public API is what this module re-exports.
 """
 
-# First, before JAX is imported: the `jaxauv` command ends at SIGINT/SIGTERM while it starts.
-from jaxauv import _command_start  # noqa: F401, I001
-
 from jaxauv import fuzzy as fuzzy
 from jaxauv import metrics as metrics
 from jaxauv._pytree import pytree_dataclass as pytree_dataclass
@@ -24,7 +21,7 @@ from jaxauv.closed_loop import simulate as simulate
 from jaxauv.closed_loop import simulate_batch as simulate_batch
 from jaxauv.closed_loop import step as step
 from jaxauv.closed_loop import summarize as summarize
-from jaxauv.closed_loop import summarize_batch as summarize_batch
+from jaxauv.closed_loop import summarize_batch as summarize_batch  # deprecated alias
 from jaxauv.closed_loop import summary_of as summary_of
 from jaxauv.controllers import BacksteppingController as BacksteppingController
 from jaxauv.controllers import FuzzyPIDController as FuzzyPIDController
@@ -43,7 +40,7 @@ from jaxauv.interfaces import Path as Path
 from jaxauv.interfaces import PlantParameters as PlantParameters
 from jaxauv.monte_carlo import MonteCarloResult as MonteCarloResult
 from jaxauv.monte_carlo import montecarlo as montecarlo
-from jaxauv.monte_carlo import run_batch as run_batch
+from jaxauv.monte_carlo import run_batch as run_batch  # deprecated alias
 from jaxauv.params import PlantParams as PlantParams
 from jaxauv.paths import CustomPath as CustomPath
 from jaxauv.paths import EllipsePath as EllipsePath

@@ -28,6 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxauv._deprecation import warn_deprecated
 from jaxauv._lanes import sum_leading
 from jaxauv._pytree import pytree_dataclass
 from jaxauv.controllers import Measurement
@@ -368,8 +369,8 @@ def held_lanes(scenarios: Scenario, axes: Scenario):
     return jax.tree_util.tree_map(lambda x: jnp.moveaxis(x, 0, -1), held)
 
 
-def scan_batch(scenarios: Scenario, axes: Scenario, *, size: int | None = None,
-               record: bool = False, checkpoint: bool = False, observer=None):
+def _scan_batch(scenarios: Scenario, axes: Scenario, *, size: int | None = None,
+                record: bool = False, checkpoint: bool = False, observer=None):
     """Run a batch (leaves batched along axis 0 where ``axes`` says 0, shared where None) in
     one loop with the batch laid out last. ``size`` is the batch size (needed only when every
     leaf is shared). Returns ``(final carry, observer state or None, records or None)``, every
@@ -453,14 +454,14 @@ Args:
 def _simulate_batch(scenarios: Scenario, checkpoint: bool = False, shared=None) -> Trajectory:
     size, axes = _leading_size(scenarios), batch_axes(scenarios, shared)
     scenarios = unbatch_shared(scenarios, axes)
-    carry, _, rec = scan_batch(scenarios, axes, size=size, record=True, checkpoint=checkpoint)
+    carry, _, rec = _scan_batch(scenarios, axes, size=size, record=True, checkpoint=checkpoint)
     return Trajectory(rec.t, rec.state, rec.s, rec.error, rec.tau, rec.gains, _status(carry))
 
 
 def _summarize_batch(scenarios: Scenario, checkpoint: bool = False, shared=None) -> RunSummary:
     size, axes = _leading_size(scenarios), batch_axes(scenarios, shared)
     scenarios = unbatch_shared(scenarios, axes)
-    carry, _, _ = scan_batch(scenarios, axes, size=size, checkpoint=checkpoint)
+    carry, _, _ = _scan_batch(scenarios, axes, size=size, checkpoint=checkpoint)
     return summary_of(scenarios, carry)
 
 
@@ -477,28 +478,46 @@ _simulate_batch_jit = jax.jit(_simulate_batch, static_argnames=("checkpoint", "s
 _summarize_batch_jit = jax.jit(_summarize_batch, static_argnames=("checkpoint", "shared"))
 
 
-def simulate_batch(scenarios: Scenario, checkpoint: bool = False) -> Trajectory:
-    """Run a batch of scenarios (leaves with a leading axis B, see ``jaxauv.scenario.stack``)
-    with one compile; returns a ``Trajectory`` with leading axis B. A diverging member is
-    flagged in its own ``status`` and leaves the others untouched.
+def simulate_batch(scenarios: Scenario, checkpoint: bool = False, *, record: bool = True,
+                   shared: tuple[bool, ...] | None = None) -> Trajectory | RunSummary:
+    """Run a batch of scenarios (leaves with a leading axis B, see ``jaxauv.stack_scenarios``)
+    with one compile: the entry point for an explicit batch, under ``jit``, ``grad`` and
+    ``vmap`` too. A diverging member is flagged in its own ``status`` and leaves the others
+    untouched.
 
-    The loop runs with the batch as the last axis of every array; leaves equal across the
-    batch (checked here, on the host) are kept once. Inside ``jit`` or ``grad`` every leaf
-    counts as batched, which computes the same numbers.
+    Args:
+        scenarios: the batch.
+        checkpoint: rematerialise each sample in reverse-mode differentiation.
+        record: ``True`` returns the ``Trajectory`` of every member (leading axis B);
+            ``False`` only each member's ``RunSummary`` (memory independent of the horizon).
+        shared: which leaves are equal across the batch (:func:`shared_leaves`, one bool per
+            leaf), kept once instead of B times; None checks them here, on the host. Inside
+            ``jit`` or ``grad`` every leaf then counts as batched, which computes the same
+            numbers; pass it to keep the shared leaves once there too (inside ``shard_map``,
+            say).
+
+    The loop runs with the batch as the last axis of every array. For chunked, sharded
+    statistics of a large batch (settling time, failure rate), see ``jaxauv.montecarlo``.
     """
-    return _simulate_batch_jit(scenarios, checkpoint, shared_leaves(scenarios))
+    shared = shared_leaves(scenarios) if shared is None else shared
+    program = _simulate_batch_jit if record else _summarize_batch_jit
+    return program(scenarios, checkpoint, shared)
 
 
 def summarize_batch(scenarios: Scenario, checkpoint: bool = False, *,
                     shared: tuple[bool, ...] | None = None) -> RunSummary:
-    """``RunSummary`` of each member of a batch, statistics only (as ``simulate_batch``).
+    """Deprecated: ``simulate_batch(scenarios, checkpoint, record=False, shared=shared)``."""
+    warn_deprecated("summarize_batch(batch)", "simulate_batch(batch, record=False)")
+    return simulate_batch(scenarios, checkpoint, record=False, shared=shared)
 
-    ``shared``: which leaves are equal across the batch (:func:`shared_leaves`, one bool per
-    leaf); None checks them here, on the host. Pass it to call this inside ``jit`` or
-    ``shard_map`` with the shared leaves still kept once.
-    """
-    shared = shared_leaves(scenarios) if shared is None else shared
-    return _summarize_batch_jit(scenarios, checkpoint, shared)
+
+def scan_batch(scenarios: Scenario, axes: Scenario, *, size: int | None = None,
+               record: bool = False, checkpoint: bool = False, observer=None):
+    """Deprecated: the loop behind ``simulate_batch``; use ``simulate_batch`` (or, for an
+    observer, ``jaxauv.observe`` under ``jax.vmap``)."""
+    warn_deprecated("closed_loop.scan_batch", "simulate_batch")
+    return _scan_batch(scenarios, axes, size=size, record=record, checkpoint=checkpoint,
+                       observer=observer)
 
 
 summarize = jax.jit(_summarize, static_argnames="checkpoint")

@@ -24,10 +24,9 @@ the disturbance is ``τw = (τwu, τwv, τww [N], τwq, τwr [N m])`` (5,).
 The lane layout (batches)
 -------------------------
 Components are written for **one** realisation, but the batch entry points
-(``simulate_batch``, ``summarize_batch``, ``run_batch``, ``montecarlo``) run them on a
-whole batch at once without ``vmap``: each leaf's batch axis is moved to the **end**
-("lanes", ``closed_loop.to_lanes``), and a leaf equal across the batch is kept once with a
-trailing axis of size 1. So inside a batched run a leaf documented as shape ``(5,)`` has
+(``simulate_batch`` and ``montecarlo``) run them on a whole batch at once without ``vmap``:
+each leaf's batch axis is moved to the **end** ("lanes", ``closed_loop.to_lanes``), and a
+leaf equal across the batch is kept once with a trailing axis of size 1. So inside a batched run a leaf documented as shape ``(5,)`` has
 shape ``(5, B)`` or ``(5, 1)``, a scalar leaf has shape ``(B,)`` or ``(1,)``, and the
 arguments a component receives (``s``, ``t``, ``X``, ``Measurement`` fields, ``held``) carry
 the same trailing lane axis. The loop's outputs are moved back (``closed_loop.from_lanes``)

@@ -20,33 +20,28 @@ Diverged runs have NaN in every metric and are counted, never averaged.
 
 **Sharding.** The batch axis of each chunk is split over ``devices`` (default all of
 ``jax.devices()``) with ``jax.shard_map`` over a one-axis ``Mesh``; each device runs the same
-loop on its slice (``closed_loop.scan_batch``: the batch laid out last, what the realisations
-share kept once), so sharded and unsharded results agree. The chunk size is rounded
-to a multiple of the device count. Under several hosts, call ``jax.distributed.initialize()``
-in every process first (that is the user's call), then call :func:`montecarlo` with the same
-arguments in every process (SPMD): ``jax.devices()`` then spans all hosts, the chunk's index
-array is assembled from each process's shards (``jax.make_array_from_callback``), and results
-are gathered to every process (``multihost_utils.process_allgather``).
+loop on its slice (the batch laid out last, what the realisations share kept once), so
+sharded and unsharded results agree. The chunk size is rounded to a multiple of the device
+count. Under several hosts, call ``jax.distributed.initialize()`` in every process first
+(that is the user's call), then call :func:`montecarlo` with the same arguments in every
+process (SPMD): ``jax.devices()`` then spans all hosts, the chunk's index array is assembled
+from each process's shards (``jax.make_array_from_callback``), and results are gathered to
+every process (``multihost_utils.process_allgather``).
 
-The command ``jaxauv montecarlo SCENARIO.toml --n 4096 --out DIR`` (see :func:`register`)
-writes ``metrics.npz``, ``summary.json`` and plots; with ``--distributed`` (or
-``--coordinator``, ``--num-processes``, ``--process-id``) each process it is started in joins
-first, and process 0 alone writes.
+The figures of a result are in ``jaxauv.plots`` (``envelope_figure``, ...); the command
+``jaxauv montecarlo`` is ``jaxauv_cli.montecarlo``.
 """
 
 from __future__ import annotations
 
-import argparse
 import collections
 import copy
 import dataclasses
 import functools
 import math
 import pathlib
-import sys
 import time
-import warnings
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import jax
@@ -56,11 +51,10 @@ from jax.extend.core import Literal
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from jaxauv import interrupts
 from jaxauv import uncertainty as unc
-from jaxauv.closed_loop import Status, batch_axes, scan_batch, summary_of
+from jaxauv._deprecation import warn_deprecated
+from jaxauv.closed_loop import Status, _scan_batch, batch_axes, summary_of
 from jaxauv.metrics import safe_norm
-from jaxauv.precision import Float32Warning
 from jaxauv.scenario import Scenario
 
 METRICS = ("mse", "mae", "max_error", "settling_time", "control_effort")
@@ -76,7 +70,6 @@ TRAJECTORY_FIELDS = ("error_norm", "state")
 PERCENTILES = (5, 50, 95)
 
 DEFAULT_MEMORY_BUDGET = 1 << 30  # bytes per chunk
-MAX_MEMORY_BUDGET_MIB = float(1 << 30)  # --memory-budget: 1 PiB, beyond any device
 # The results of a study live in host memory: at most this much (n x host_bytes_per_realisation).
 MAX_HOST_BYTES = 16 << 30
 HOST_DRAW_VALUES = 32  # realised random values a realisation records, at most (draws)
@@ -141,14 +134,14 @@ class _LoopStatistics:
         return last_outside, buffers
 
 
-def _run_batch(scenarios: Scenario, axes, size: int | None, threshold: jax.Array,
+def _run_members(scenarios: Scenario, axes, size: int | None, threshold: jax.Array,
                downsample: int, fields) -> dict:
     """Per-realisation outputs of a batch (leading axis ``size`` where ``axes`` is 0, shared
     where None; ``size`` None: read off the batched leaves), run in one loop with the batch
-    laid out last (``closed_loop.scan_batch``)."""
+    laid out last (``closed_loop._scan_batch``)."""
     n = scenarios.n_samples
     stats = _LoopStatistics(threshold, downsample, -(-n // downsample), tuple(fields))
-    carry, (last_outside, buffers), _ = scan_batch(scenarios, axes, size=size, observer=stats)
+    carry, (last_outside, buffers), _ = _scan_batch(scenarios, axes, size=size, observer=stats)
     summary = summary_of(scenarios, carry)
     finish = functools.partial(_finish, n=n, n_kept=stats.n_kept, downsample=downsample)
     return jax.vmap(finish, in_axes=(0, 0, 0, 0, axes.control_period))(
@@ -213,12 +206,12 @@ def _sampled_chunk(base, spec, key_data, indices, threshold, *, downsample, fiel
     axes = jax.tree_util.tree_map(lambda v: 0 if v else None, varying)
     scenarios, draws = jax.vmap(one, out_axes=(axes, 0))(indices)
     size = indices.shape[0]
-    return _run_batch(scenarios, axes, size, threshold, downsample, fields) | {"draws": draws}
+    return _run_members(scenarios, axes, size, threshold, downsample, fields) | {"draws": draws}
 
 
 def _given_chunk(batch, threshold, *, downsample, fields):
     """The members of an explicit batch of scenarios."""
-    return _run_batch(batch, batch_axes(batch), None, threshold, downsample, fields)
+    return _run_members(batch, batch_axes(batch), None, threshold, downsample, fields)
 
 
 # --------------------------------------------------------------------------------------------
@@ -631,8 +624,8 @@ def _sampled_chunk_args(scenario, spec, key, settle_threshold, size: int, mesh: 
 
 def montecarlo(
     scenario: Scenario,
-    n: int,
-    key: jax.Array | int,
+    n: int | None = None,
+    key: jax.Array | int | None = None,
     *,
     uncertainty: unc.UncertaintySpec | None = None,
     chunk_size: int | None = None,
@@ -644,10 +637,14 @@ def montecarlo(
     progress: Callable[[int, int], None] | None = None,
 ) -> MonteCarloResult:
     """Run n uncertain realisations of ``scenario`` in chunks; realisation i from
-    ``fold_in(key, i)``.
+    ``fold_in(key, i)``. Or, with ``n`` and ``key`` left out, the members of an explicit
+    batch, with the same chunking, sharding and in-loop statistics.
 
     Args:
-        scenario: the base (unbatched) ``Scenario``.
+        scenario: the base (unbatched) ``Scenario``; or a batch of scenarios
+            (``jaxauv.stack_scenarios``, leading axis B) whose B members are run as they are
+            (``n``, ``key`` and ``uncertainty`` left out; ``draws`` is then empty, and the
+            last chunk is padded with copies of the last member).
         n: number of realisations.
         key: a PRNG key (typed or raw) or an int seed.
         uncertainty: what is random; ``None`` = ``uncertainty.default_uncertainty(scenario)``
@@ -671,6 +668,29 @@ def montecarlo(
         A ``MonteCarloResult``; identical (to rounding, ≤ 1e-12 relative) whatever
         ``chunk_size`` and ``devices``, and the same for the same key.
     """
+    options = dict(
+        chunk_size=chunk_size, memory_budget_bytes=memory_budget_bytes,
+        trajectories=trajectories, downsample=downsample, settle_threshold=settle_threshold,
+        devices=devices, progress=progress,
+    )
+    if n is None and key is None:
+        if uncertainty is not None:
+            raise ValueError(
+                "uncertainty is given for an explicit batch (n and key left out); expected "
+                "None, or n and key to draw realisations of a base scenario"
+            )
+        return _given(scenario, **options)
+    if n is None or key is None:
+        raise ValueError(
+            f"n is {n!r} and key is {key!r}; expected both (realisations drawn from a base "
+            "scenario) or neither (the members of an explicit batch)"
+        )
+    return _sampled(scenario, n, key, uncertainty, **options)
+
+
+def _sampled(scenario, n, key, uncertainty, *, chunk_size, memory_budget_bytes, trajectories,
+             downsample, settle_threshold, devices, progress) -> MonteCarloResult:
+    """:func:`montecarlo` of n realisations of a base scenario."""
     spec = unc.default_uncertainty(scenario) if uncertainty is None else uncertainty
     unc.check_applicable(scenario, spec)
     fields, downsample, mesh = _options(
@@ -690,23 +710,16 @@ def montecarlo(
     return _result(host, info, scenario, float(settle_threshold), downsample, size)
 
 
-def run_batch(
-    batch: Scenario,
-    *,
-    chunk_size: int | None = None,
-    memory_budget_bytes: int = DEFAULT_MEMORY_BUDGET,
-    trajectories: bool | str | Sequence[str] = False,
-    downsample: int | None = None,
-    settle_threshold: float = unc.DEFAULT_SETTLE_THRESHOLD,
-    devices: Sequence | None = None,
-    progress: Callable[[int, int], None] | None = None,
-) -> MonteCarloResult:
-    """Run an explicit batch of scenarios (``scenario.stack``, leading axis B) with the same
-    chunking, sharding and in-loop statistics as :func:`montecarlo` (``draws`` is empty).
-
-    The last chunk is padded with copies of the last member. Arguments as :func:`montecarlo`.
-    """
+def _given(batch, *, chunk_size, memory_budget_bytes, trajectories, downsample,
+           settle_threshold, devices, progress) -> MonteCarloResult:
+    """:func:`montecarlo` of the members of an explicit batch (leading axis B)."""
     leaves = jax.tree_util.tree_leaves(batch)
+    if not leaves or np.ndim(leaves[0]) == 0 or np.ndim(batch.control_period) != 1:
+        raise ValueError(
+            "scenario is not a batch (its leaves have no leading batch axis); expected "
+            "jaxauv.stack_scenarios(...) when n and key are left out, or n and key to draw "
+            "realisations of it"
+        )
     n = int(np.shape(leaves[0])[0])
     first = jax.tree_util.tree_map(lambda x: x[0], batch)
     fields, downsample, mesh = _options(
@@ -733,316 +746,10 @@ def run_batch(
     return _result(host, info, first, float(settle_threshold), downsample, size)
 
 
-# --------------------------------------------------------------------------------------------
-# Figures (Agg canvas, no pyplot: importing this needs no display)
-
-
-def _figure(width: float, height: float):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(width, height), layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _failure_note(result: MonteCarloResult) -> str:
-    return f"{result.failures}/{result.n} diverged"
-
-
-def envelope_figure(results: Mapping[str, MonteCarloResult]):
-    """Median and 5–95 % band of ‖ε‖ [m] against t over the successful realisations, one
-    colour per entry of ``results`` (label → result with ``error_norm``)."""
-    fig = _figure(8.0, 4.5)
-    ax = fig.add_subplot()
-    for label, r in results.items():
-        if r.error_norm is None:
-            raise ValueError(f"result {label!r} has no error_norm; run with trajectories=True")
-        ok = r.error_norm[r.ok]
-        if ok.shape[0] == 0:
-            ax.plot([], [], label=f"{label}: no successful realisation")
-            continue
-        lo, med, hi = np.percentile(ok, PERCENTILES, axis=0)
-        (line,) = ax.plot(r.t, med, lw=1.3, label=f"{label}: median ({_failure_note(r)})")
-        ax.fill_between(
-            r.t, lo, hi, color=line.get_color(), alpha=0.25, lw=0, label=f"{label}: 5–95 %"
-        )
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("‖ε‖ [m]")
-    ax.set_yscale("log")
-    ax.grid(True, lw=0.4, alpha=0.5)
-    ax.legend(fontsize="small")
-    ax.set_title("Path-following error envelope (successful realisations)")
-    return fig
-
-
-def mse_histogram_figure(results: Mapping[str, MonteCarloResult], bins: int = 40):
-    """Histograms of MSE [m²] of the successful realisations, one per entry, shared bins."""
-    fig = _figure(8.0, 4.5)
-    ax = fig.add_subplot()
-    values = {label: r.mse[r.ok] for label, r in results.items()}
-    finite = np.concatenate([v for v in values.values()] + [np.zeros(0)])
-    if finite.size:
-        lo, hi = float(finite.min()), float(finite.max())
-        edges = np.linspace(lo, hi if hi > lo else lo + 1.0, bins + 1)
-        for label, v in values.items():
-            r = results[label]
-            ax.hist(v, bins=edges, alpha=0.5, label=f"{label} ({_failure_note(r)})")
-    else:
-        ax.text(
-            0.5,
-            0.5,
-            "no successful realisation",
-            ha="center",
-            va="center",
-            transform=ax.transAxes,
-            color="0.3",
-        )
-    ax.set_xlabel("MSE [m²]")
-    ax.set_ylabel("realisations")
-    ax.grid(True, lw=0.4, alpha=0.5)
-    if finite.size:
-        ax.legend(fontsize="small")
-    ax.set_title("MSE over the successful realisations")
-    return fig
-
-
-def failure_count_figure(results: Mapping[str, MonteCarloResult]):
-    """Bar chart of the diverged realisations per entry of ``results``, "k/n" on each bar."""
-    fig = _figure(6.0, 3.2)
-    ax = fig.add_subplot()
-    labels = list(results)
-    counts = [results[k].failures for k in labels]
-    bars = ax.bar(labels, counts, color=[f"C{i}" for i in range(len(labels))])
-    ax.bar_label(bars, [f"{results[k].failures}/{results[k].n}" for k in labels])
-    ax.set_ylabel("diverged realisations")
-    ax.set_ylim(0, 1.15 * max(r.n for r in results.values()))
-    ax.set_title("Failures over the same realisations")
-    return fig
-
-
-def disturbance_peak(result: MonteCarloResult) -> np.ndarray | None:
-    """Peak factor of the paper disturbance per realisation, scale·(1 + |a|) (the envelope's
-    maximum relative to the nominal coefficients), or ``None`` if it was not randomised."""
-    d = result.draws
-    if "amplitude" not in d:
-        return None
-    return d["scale"] * (1.0 + np.abs(d["amplitude"]))
-
-
-def failure_rate_figure(results: Mapping[str, MonteCarloResult], bins: int = 10):
-    """Failure (divergence) rate against the disturbance peak factor scale·(1 + |a|), binned
-    equally; the realisation count of each bin is printed above it."""
-    fig = _figure(8.0, 4.5)
-    ax = fig.add_subplot()
-    drawn = False
-    for label, r in results.items():
-        x = disturbance_peak(r)
-        if x is None:
-            continue
-        lo, hi = float(x.min()), float(x.max())
-        edges = np.linspace(lo, hi if hi > lo else lo + 1e-9, bins + 1)
-        which = np.clip(np.digitize(x, edges) - 1, 0, bins - 1)
-        count = np.bincount(which, minlength=bins)
-        failed = np.bincount(which, weights=r.status.diverged.astype(float), minlength=bins)
-        centres = 0.5 * (edges[:-1] + edges[1:])
-        has = count > 0
-        (line,) = ax.plot(
-            centres[has], failed[has] / count[has], "o-", label=f"{label} ({_failure_note(r)})"
-        )
-        for xc, c, f in zip(centres[has], count[has], failed[has], strict=True):
-            ax.annotate(
-                f"{int(f)}/{int(c)}",
-                (xc, f / c),
-                textcoords="offset points",
-                xytext=(0, 6),
-                ha="center",
-                fontsize="x-small",
-                color=line.get_color(),
-            )
-        drawn = True
-    if not drawn:
-        ax.text(
-            0.5,
-            0.5,
-            "the paper disturbance's amplitude was not randomised",
-            ha="center",
-            va="center",
-            transform=ax.transAxes,
-            color="0.3",
-        )
-    ax.set_xlabel("disturbance peak factor scale·(1 + |a|) [-]")
-    ax.set_ylabel("failure rate [-]")
-    ax.set_ylim(-0.05, 1.05)
-    ax.grid(True, lw=0.4, alpha=0.5)
-    if drawn:
-        ax.legend(fontsize="small")
-    ax.set_title("Divergence rate against disturbance amplitude")
-    return fig
-
-
-def save_figure(fig, path) -> None:
-    """Write ``fig`` as PNG (120 dpi) to ``path`` atomically, then release it."""
-    from jaxauv import outputs
-
-    outputs.save_figure(fig, path, dpi=120)
-
-
-# --------------------------------------------------------------------------------------------
-# Command line: jaxauv montecarlo SCENARIO.toml --n 4096 --out DIR
-
-COMMAND = "montecarlo"
-_HELP_DEFAULTS = f"""\
-Without a [montecarlo] table in the scenario file the study uses these defaults
-(uncertainty.DEFAULT_TABLE): n = {unc.DEFAULT_N}, seed = {unc.DEFAULT_SEED},
-settle_threshold = {unc.DEFAULT_SETTLE_THRESHOLD} m; paper disturbance (if the scenario has
-one): amplitude a in [0, 0.3], phase in [0, 2 pi], coefficient scale in [0.5, 1.5];
-model error: each controller-model parameter x U[0.9, 1.1]; initial state: uniform
-+-(1, 1, 0.5) m position, +-0.05 rad heading, +-0.1 m/s surge. A table that names none of
-the models (disturbance, current, model_error, initial) gets these models too.
-Command-line options override the table's n, seed and chunk_size.
-
-[[montecarlo.compare]] entries (a label and controller keys) run the same realisations with
-each controller; MSE histograms and envelopes then show one per controller.
-
-Writes into DIR: metrics.npz (per-realisation metrics, status, draws; keys prefixed
-"<label>/" when several controllers), summary.json (mean, std, p5/p50/p95 over the
-successful realisations; failure count and rate), envelope.png, mse_histogram.png,
-failure_rate.png. Settling time: last time ||e|| > settle_threshold, plus one period.
-"""
-
-
-class _UsageError(Exception):
-    """A user's mistake: one line on stderr, exit status 2 (1 for an output that could not be
-    written)."""
-
-    def __init__(self, message: str, status: int = 2) -> None:
-        super().__init__(message)
-        self.status = status
-
-
-def register(subparsers) -> None:
-    """Add the ``montecarlo`` command to ``jaxauv``'s subparsers."""
-    p = subparsers.add_parser(
-        COMMAND,
-        help="robustness statistics over many uncertain realisations of a scenario",
-        description="Run a Monte Carlo study of a scenario file: chunked, sharded over all "
-        "JAX devices, with a progress bar on stderr.",
-        epilog=_HELP_DEFAULTS,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    _add_arguments(p)
-    p.set_defaults(func=run_command)
-
-
-def _add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("scenario", metavar="SCENARIO", help="scenario file (SPEC §9), or a shipped "
-                   "scenario's name (listed by `jaxauv scenarios`)")
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    p.add_argument("--n", type=int, default=None, help="realisations (default: the table's n)")
-    p.add_argument("--seed", type=int, default=None, help="PRNG seed (default: the table's)")
-    p.add_argument(
-        "--chunk-size",
-        type=int,
-        default=None,
-        metavar="C",
-        help="realisations per compiled call (default: from the memory budget)",
-    )
-    p.add_argument(
-        "--memory-budget",
-        type=float,
-        default=DEFAULT_MEMORY_BUDGET / 2**20,
-        metavar="MIB",
-        help="device memory per chunk [MiB] (default %(default)g)",
-    )
-    p.add_argument(
-        "--duration", type=float, default=None, help="replace the scenario's duration [s]"
-    )
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument(
-        "--float32",
-        action="store_true",
-        help="single precision (default float64): about twice the realisations per second on "
-        "a CPU; the same seed then draws other realisations (JAX's random draws depend on the "
-        "dtype), so compare statistics, not members",
-    )
-    group = p.add_argument_group(
-        "several processes (hosts)",
-        # Line breaks by hand: the parser's formatter keeps descriptions as written.
-        "Start the same command in every process: each joins with\n"
-        "jax.distributed.initialize() before anything else, each chunk is sharded over all\n"
-        "processes' devices, and process 0 alone writes DIR and the progress bar. Under SLURM,\n"
-        "Open MPI, Kubernetes or Cloud TPU, --distributed alone finds the coordinator, the\n"
-        "process count and this process's id; elsewhere give all three.",
-    )
-    group.add_argument("--distributed", action="store_true", help="join a multi-process run")
-    group.add_argument(
-        "--coordinator", metavar="HOST:PORT", default=None, help="process 0's address"
-    )
-    group.add_argument(
-        "--num-processes", type=int, default=None, metavar="N", help="how many processes"
-    )
-    group.add_argument(
-        "--process-id", type=int, default=None, metavar="I", help="this one's, 0 ... N-1"
-    )
-
-
-class ProgressBar:
-    """A text progress bar over chunks on ``stream``: realisations done/total, rate, ETA.
-
-    Redraws in place on a terminal; writes one line per update otherwise (logs). The rate
-    counts from the end of compilation, so the compile time does not distort it.
-    """
-
-    def __init__(self, label: str = "", stream=None, width: int = 28):
-        self.label = label
-        self.stream = sys.stderr if stream is None else stream
-        self.width = width
-        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
-        self.zero_calls = 0
-        self.start = time.perf_counter()
-
-    def __call__(self, done: int, total: int) -> None:
-        now = time.perf_counter()
-        if done == 0:
-            # First call: before compiling; second: compiled, the clock starts.
-            self.zero_calls += 1
-            if self.zero_calls == 1:
-                self._write(f"{self.label}compiling ...", final=False)
-            elif self.zero_calls == 2:
-                self._write(f"{self.label}compiled in {now - self.start:.1f} s", final=False)
-            self.start = now
-            return
-        elapsed = now - self.start
-        rate = done / elapsed if elapsed > 0 else float("inf")
-        eta = (total - done) / rate if rate > 0 else float("inf")
-        filled = int(self.width * done / total)
-        bar = "#" * filled + "." * (self.width - filled)
-        line = f"{self.label}[{bar}] {done}/{total} realisations  {rate:,.1f}/s  ETA {_clock(eta)}"
-        self._write(line, final=done >= total)
-
-    def _write(self, line: str, final: bool) -> None:
-        if self.tty:
-            self.stream.write("\r" + line.ljust(90) + ("\n" if final else ""))
-        else:
-            self.stream.write(line + "\n")
-        self.stream.flush()
-
-
-def _clock(seconds: float) -> str:
-    if not math.isfinite(seconds):
-        return "--:--"
-    seconds = int(round(seconds))
-    h, rest = divmod(seconds, 3600)
-    m, s = divmod(rest, 60)
-    return f"{h}:{m:02d}:{s:02d}" if h else f"{m:02d}:{s:02d}"
-
-
-def _one_line(message: str) -> str:
-    lines = [line.strip() for line in str(message).splitlines() if line.strip()]
-    if len(lines) <= 1:
-        return lines[0] if lines else ""
-    return lines[0] + " " + "; ".join(line.removeprefix("- ") for line in lines[1:])
+def run_batch(batch: Scenario, **options) -> MonteCarloResult:
+    """Deprecated: ``montecarlo(batch, **options)``, the members of an explicit batch."""
+    warn_deprecated("run_batch(batch, ...)", "montecarlo(batch, ...)")
+    return montecarlo(batch, **options)
 
 
 def load_study(path: str | pathlib.Path, duration: float | None = None):
@@ -1073,241 +780,3 @@ def load_study(path: str | pathlib.Path, duration: float | None = None):
         variant.pop("montecarlo", None)
         runs.append((entry["label"], build_scenario(variant)))
     return runs, table
-
-
-def _finite_or_none(x):
-    """JSON has no NaN or infinity: an undefined number is written as null."""
-    if isinstance(x, dict):
-        return {k: _finite_or_none(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_finite_or_none(v) for v in x]
-    if isinstance(x, (float, np.floating)):
-        return float(x) if math.isfinite(x) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    return x
-
-
-def write_outputs(out, results: Mapping[str, MonteCarloResult], meta: dict) -> None:
-    """``metrics.npz``, ``summary.json`` and the three PNG figures into ``out``: a
-    ``jaxauv.outputs.RunOutputs`` (committed by the caller) or a directory; every file is
-    written atomically."""
-    from jaxauv import outputs
-
-    if not isinstance(out, outputs.RunOutputs):
-        with outputs.RunOutputs(out, COMMAND, {"scenario": meta.get("scenario")}) as run:
-            write_outputs(run, results, meta)
-            run.commit()
-        return
-    several = len(results) > 1
-    arrays: dict[str, np.ndarray] = {"labels": np.array(list(results))}
-    for label, r in results.items():
-        prefix = f"{label}/" if several else ""
-        for name in (*METRICS, "settled"):
-            arrays[prefix + name] = np.asarray(getattr(r, name))
-        arrays[prefix + "diverged"] = np.asarray(r.status.diverged)
-        arrays[prefix + "first_bad"] = np.asarray(r.status.first_bad)
-        if r.error_norm is not None:
-            ok = r.error_norm[r.ok]
-            arrays[prefix + "envelope_t"] = r.t
-            if ok.shape[0]:
-                arrays[prefix + "envelope_p5_p50_p95"] = np.percentile(ok, PERCENTILES, axis=0)
-    first = next(iter(results.values()))
-    for name, values in first.draws.items():  # the same realisations for every controller
-        arrays[f"draws/{name}"] = np.asarray(values)
-    out.savez("metrics.npz", **arrays)
-
-    summary = dict(meta)
-    summary["controllers"] = {label: r.statistics() for label, r in results.items()}
-    summary["definitions"] = {
-        "statistics": "over the successful (non-diverged) realisations only; std with ddof 1",
-        "settling_time": "(k*+1) T, k* the last sample with ||e|| > settle_threshold; the "
-        "duration (and not settled) if still outside at the end; 0 if never outside",
-        "control_effort": "mean over samples of ||tau||^2",
-    }
-    out.write_json("summary.json", _finite_or_none(summary))
-
-    out.save_figure(envelope_figure(results), "envelope.png")
-    out.save_figure(mse_histogram_figure(results), "mse_histogram.png")
-    out.save_figure(failure_rate_figure(results), "failure_rate.png")
-
-
-def run_command(args: argparse.Namespace) -> int:
-    """``jaxauv montecarlo``: 0 on success, 2 (one line on stderr) on a user's mistake.
-
-    Sets ``jax_enable_x64`` for the run (off with ``--float32``) and puts it back after."""
-    x64 = jax.config.jax_enable_x64
-    try:
-        jax.config.update("jax_enable_x64", not args.float32)  # SPEC: float64 by default
-        with warnings.catch_warnings():
-            if args.float32:  # asked for: no Float32Warning
-                warnings.simplefilter("ignore", Float32Warning)
-            return _run(args)
-    except _UsageError as err:
-        print(f"jaxauv {COMMAND}: error: {_one_line(str(err))}", file=sys.stderr)
-        return err.status
-    finally:
-        jax.config.update("jax_enable_x64", x64)
-
-
-def _join_processes(args: argparse.Namespace) -> None:
-    """``jax.distributed.initialize`` from the command's options, if it is asked for; it must
-    come before any JAX array exists (reading the scenario file makes some)."""
-    given = {
-        "coordinator_address": args.coordinator,
-        "num_processes": args.num_processes,
-        "process_id": args.process_id,
-    }
-    if not args.distributed and all(v is None for v in given.values()):
-        return
-    for name, value, minimum in (
-        ("--num-processes", args.num_processes, 1),
-        ("--process-id", args.process_id, 0),
-    ):
-        if value is not None and value < minimum:
-            raise _UsageError(f"{name} is {value}; expected an integer >= {minimum}")
-    try:
-        jax.distributed.initialize(**{k: v for k, v in given.items() if v is not None})
-    except (RuntimeError, ValueError) as err:
-        raise _UsageError(f"cannot join the distributed run: {err}") from None
-
-
-def _run(args: argparse.Namespace) -> int:
-    _join_processes(args)
-    leader = jax.process_index() == 0  # the one process that writes
-    try:
-        runs, table = load_study(args.scenario, args.duration)
-    except (ValueError, OSError) as err:
-        raise _UsageError(str(err)) from None
-    table = table or {}
-    n = args.n if args.n is not None else table.get("n", unc.DEFAULT_N)
-    seed = args.seed if args.seed is not None else table.get("seed", unc.DEFAULT_SEED)
-    chunk = args.chunk_size if args.chunk_size is not None else table.get("chunk_size")
-    threshold = table.get("settle_threshold", unc.DEFAULT_SETTLE_THRESHOLD)
-    _check_flags(n, seed, chunk, args.memory_budget)
-    out = pathlib.Path(args.out)
-    settings = {
-        "scenario": str(args.scenario), "n": n, "seed": seed, "chunk_size": chunk,
-        "memory_budget_mib": args.memory_budget, "duration": args.duration,
-        "float32": bool(args.float32), "montecarlo_table": bool(table),
-    }
-    run = None
-    if leader:
-        from jaxauv import outputs
-
-        try:
-            run = outputs.RunOutputs(out, COMMAND, settings)
-        except OSError as err:
-            raise _UsageError(err.strerror or str(err)) from None
-    try:
-        with interrupts.exit_on_signal(
-            f"jaxauv {COMMAND}", lambda: f"nothing written; {out} keeps its earlier run"
-        ):
-            return _study(args, runs, table, n, seed, chunk, threshold, out, run, leader)
-    finally:
-        if run is not None:
-            run.abort()  # a no-op after the commit
-
-
-def _check_flags(n, seed, chunk, memory_budget) -> None:
-    """The counts and sizes of a study (from flags or the table), before anything runs."""
-    if not 1 <= n <= unc.MAX_N:
-        raise _UsageError(f"--n is {n}; expected an integer in 1 ... {unc.MAX_N} (realisations)")
-    if not 0 <= seed <= unc.MAX_SEED:
-        raise _UsageError(
-            f"--seed is {seed}; expected an integer in 0 ... {unc.MAX_SEED} (32 bits)"
-        )
-    if chunk is not None and chunk < 1:
-        raise _UsageError(
-            f"--chunk-size is {chunk}; expected an integer >= 1 (at most --n is used)"
-        )
-    if not (math.isfinite(memory_budget) and 0 < memory_budget <= MAX_MEMORY_BUDGET_MIB):
-        raise _UsageError(
-            f"--memory-budget is {memory_budget!r}; expected a finite number of MiB in "
-            f"(0, {MAX_MEMORY_BUDGET_MIB}]"
-        )
-
-
-def _study(args, runs, table, n, seed, chunk, threshold, out, run, leader) -> int:
-    """Run a checked study and, on the leader, commit its outputs."""
-    try:
-        specs = [unc.spec_from_table(table or None, s) for _, s in runs]
-        for (_, s), spec in zip(runs, specs, strict=True):
-            unc.check_applicable(s, spec)
-    except ValueError as err:
-        raise _UsageError(f"{args.scenario}: {err}") from None
-
-    started = time.perf_counter()
-    results: dict[str, MonteCarloResult] = {}
-    for (label, scenario), spec in zip(runs, specs, strict=True):
-        show = leader and not args.quiet
-        bar = ProgressBar(f"{label}: " if len(runs) > 1 else "") if show else None
-        try:
-            results[label] = montecarlo(
-                scenario,
-                n,
-                seed,
-                uncertainty=spec,
-                chunk_size=chunk,
-                memory_budget_bytes=int(args.memory_budget * 2**20),
-                trajectories=True,
-                downsample=table.get("downsample"),
-                settle_threshold=threshold,
-                progress=bar,
-            )
-        except ValueError as err:  # a size the budget cannot hold, say
-            raise _UsageError(f"{args.scenario}: {err}") from None
-    wall = time.perf_counter() - started
-    first = next(iter(results.values()))
-    meta = {
-        "scenario": str(args.scenario),
-        "n": n,
-        "seed": seed,
-        "wall_time_s": wall,
-        "compile_time_s": {k: r.compile_time for k, r in results.items()},
-        "run_time_s": {k: r.run_time for k, r in results.items()},
-        "chunk_size": first.chunk_size,
-        "n_chunks": first.n_chunks,
-        "devices": first.n_devices,
-        "processes": jax.process_count(),
-        "dtype": str(np.dtype(jnp.result_type(float))),
-        "duration_s": first.duration,
-        "settle_threshold_m": threshold,
-        "montecarlo_table": "given" if table else "defaults (uncertainty.DEFAULT_TABLE)",
-    }
-    if not leader:
-        return 0
-    try:
-        write_outputs(run, results, meta)
-        run.commit()
-    except OSError as err:
-        run.abort()
-        raise _UsageError(
-            f"{err.strerror or err}; {out} keeps the outputs of its earlier run", status=1
-        ) from None
-    for label, r in results.items():
-        s = r.statistics()
-        mse = s["metrics"]["mse"]
-        print(
-            f"{label}: {s['successful']}/{r.n} ok, {r.failures} diverged "
-            f"({100 * r.failure_rate:.1f} %); MSE median {mse['p50']:.4g} m^2 "
-            f"[p5 {mse['p5']:.4g}, p95 {mse['p95']:.4g}]",
-            file=sys.stderr,
-        )
-    print(f"wrote {out}/metrics.npz, summary.json and 3 figures in {wall:.1f} s", file=sys.stderr)
-    return 0
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m jaxauv.monte_carlo SCENARIO.toml ...`` (the same as ``jaxauv montecarlo``)."""
-    parser = argparse.ArgumentParser(
-        prog=f"jaxauv {COMMAND}",
-        epilog=_HELP_DEFAULTS,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    _add_arguments(parser)
-    return run_command(parser.parse_args(argv))
-
-
-if __name__ == "__main__":
-    sys.exit(main())

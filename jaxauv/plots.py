@@ -1,10 +1,11 @@
-"""Figures of recorded runs, laid out like the paper's (Figs. 3–14).
+"""Figures: of recorded runs, laid out like the paper's (Figs. 3–14), and of Monte Carlo
+results; and :func:`figure`, the one figure helper they (and ``optimize.plots``) start from.
 
-Every function takes ``runs``, a list of ``(label, trajectory)`` pairs, so several controllers
-overlay in one figure as in the paper, and returns a ``matplotlib.figure.Figure``; callers
-save it with :func:`save`. A trajectory is a ``jaxauv.Trajectory`` or anything with its fields
-(``t``, ``state``, ``s``, ``error``, ``tau``, ``gains``, ``status.diverged``,
-``status.first_bad``) as arrays.
+Every run figure takes ``runs``, a list of ``(label, trajectory)`` pairs, so several
+controllers overlay in one figure as in the paper, and returns a ``matplotlib.figure.Figure``;
+callers save it with :func:`save` or :func:`save_into` (atomically). A trajectory is a
+``jaxauv.Trajectory`` or anything with its fields (``t``, ``state``, ``s``, ``error``,
+``tau``, ``gains``, ``status.diverged``, ``status.first_bad``) as arrays.
 
 This module only draws arrays: it runs no simulation. Figures are built on the Agg canvas
 directly, without ``pyplot``, so importing it neither needs a display nor changes the
@@ -22,9 +23,10 @@ Conventions:
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+import pathlib
+from collections.abc import Callable, Mapping, Sequence
 from os import PathLike
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import matplotlib
 import numpy as np
@@ -33,6 +35,10 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from jaxauv.disturbance import PaperDisturbance, SumDisturbance
+from jaxauv.monte_carlo import PERCENTILES
+
+if TYPE_CHECKING:
+    from jaxauv.monte_carlo import MonteCarloResult
 
 Runs = Sequence[tuple[str, Any]]
 Windows = Sequence[tuple[float, float]]
@@ -95,7 +101,9 @@ def _prepare(runs: Runs) -> list[_Run]:
     return [_Run(label, trajectory) for label, trajectory in runs]
 
 
-def _figure(width: float, height: float) -> Figure:
+def figure(width: float, height: float) -> Figure:
+    """An empty figure of ``width`` x ``height`` inches, constrained layout, on its own Agg
+    canvas (no ``pyplot``): the one every figure of jaxauv and optimize starts from."""
     fig = Figure(figsize=(width, height), layout="constrained")
     FigureCanvasAgg(fig)
     return fig
@@ -153,7 +161,7 @@ def _time_series(
     """Figure with one axis per ``(ylabel, run -> values)`` in ``series``, sharing t."""
     prepared = _prepare(runs)
     rows, cols = layout or (len(series), 1)
-    fig = _figure(7.5 if cols == 1 else 11.0, 1.9 * rows + 1.0)
+    fig = figure(7.5 if cols == 1 else 11.0, 1.9 * rows + 1.0)
     axes = fig.subplots(rows, cols, sharex=True, squeeze=False)
     flat = axes.T.ravel() if cols > 1 else axes.ravel()  # fill column by column
     colors = _colors(len(prepared))
@@ -202,7 +210,7 @@ def path_3d(runs: Runs, path, s_range: tuple[float, float] | None = None) -> Fig
     """
     prepared = _prepare(runs)
     ref = _reference(path, s_range, prepared)
-    fig = _figure(8.0, 6.5)
+    fig = figure(8.0, 6.5)
     ax = fig.add_subplot(projection="3d")
     ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], "k--", lw=1.2, label="reference path")
     for run, color in zip(prepared, _colors(len(prepared)), strict=True):
@@ -230,7 +238,7 @@ def path_xy(runs: Runs, path, s_range: tuple[float, float] | None = None) -> Fig
     """
     prepared = _prepare(runs)
     ref = _reference(path, s_range, prepared)
-    fig = _figure(7.0, 6.5)
+    fig = figure(7.0, 6.5)
     ax = fig.add_subplot()
     ax.plot(ref[:, 0], ref[:, 1], "k--", lw=1.2, label="reference path")
     for run, color in zip(prepared, _colors(len(prepared)), strict=True):
@@ -313,7 +321,7 @@ def gains(runs: Runs, windows: Windows = ()) -> Figure:
     fixed-gain PID draws flat lines. Runs without gains (backstepping) are left out.
     """
     prepared = _prepare(runs)
-    fig = _figure(12.0, 7.5)
+    fig = figure(12.0, 7.5)
     axes = fig.subplots(3, 3, sharex=True, squeeze=False)
     colors = _colors(len(prepared))
     span = _time_span(prepared)
@@ -356,6 +364,145 @@ def gain_channel(runs: Runs, channel: int | str, windows: Windows = ()) -> Figur
     _note_if_no_gains(fig, runs)
     return fig
 
+# ----------------------------------------------------------------------------- Monte Carlo
+# The figures of ``jaxauv.montecarlo``'s results: ``results`` maps a label to a
+# ``MonteCarloResult`` (one per controller run on the same realisations).
+
+
+def _failure_note(result: MonteCarloResult) -> str:
+    return f"{result.failures}/{result.n} diverged"
+
+
+def envelope_figure(results: Mapping[str, MonteCarloResult]):
+    """Median and 5–95 % band of ‖ε‖ [m] against t over the successful realisations, one
+    colour per entry of ``results`` (label → result with ``error_norm``)."""
+    fig = figure(8.0, 4.5)
+    ax = fig.add_subplot()
+    for label, r in results.items():
+        if r.error_norm is None:
+            raise ValueError(f"result {label!r} has no error_norm; run with trajectories=True")
+        ok = r.error_norm[r.ok]
+        if ok.shape[0] == 0:
+            ax.plot([], [], label=f"{label}: no successful realisation")
+            continue
+        lo, med, hi = np.percentile(ok, PERCENTILES, axis=0)
+        (line,) = ax.plot(r.t, med, lw=1.3, label=f"{label}: median ({_failure_note(r)})")
+        ax.fill_between(
+            r.t, lo, hi, color=line.get_color(), alpha=0.25, lw=0, label=f"{label}: 5–95 %"
+        )
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("‖ε‖ [m]")
+    ax.set_yscale("log")
+    ax.grid(True, lw=0.4, alpha=0.5)
+    ax.legend(fontsize="small")
+    ax.set_title("Path-following error envelope (successful realisations)")
+    return fig
+
+
+def mse_histogram_figure(results: Mapping[str, MonteCarloResult], bins: int = 40):
+    """Histograms of MSE [m²] of the successful realisations, one per entry, shared bins."""
+    fig = figure(8.0, 4.5)
+    ax = fig.add_subplot()
+    values = {label: r.mse[r.ok] for label, r in results.items()}
+    finite = np.concatenate([v for v in values.values()] + [np.zeros(0)])
+    if finite.size:
+        lo, hi = float(finite.min()), float(finite.max())
+        edges = np.linspace(lo, hi if hi > lo else lo + 1.0, bins + 1)
+        for label, v in values.items():
+            r = results[label]
+            ax.hist(v, bins=edges, alpha=0.5, label=f"{label} ({_failure_note(r)})")
+    else:
+        ax.text(
+            0.5,
+            0.5,
+            "no successful realisation",
+            ha="center",
+            va="center",
+            transform=ax.transAxes,
+            color="0.3",
+        )
+    ax.set_xlabel("MSE [m²]")
+    ax.set_ylabel("realisations")
+    ax.grid(True, lw=0.4, alpha=0.5)
+    if finite.size:
+        ax.legend(fontsize="small")
+    ax.set_title("MSE over the successful realisations")
+    return fig
+
+
+def failure_count_figure(results: Mapping[str, MonteCarloResult]):
+    """Bar chart of the diverged realisations per entry of ``results``, "k/n" on each bar."""
+    fig = figure(6.0, 3.2)
+    ax = fig.add_subplot()
+    labels = list(results)
+    counts = [results[k].failures for k in labels]
+    bars = ax.bar(labels, counts, color=[f"C{i}" for i in range(len(labels))])
+    ax.bar_label(bars, [f"{results[k].failures}/{results[k].n}" for k in labels])
+    ax.set_ylabel("diverged realisations")
+    ax.set_ylim(0, 1.15 * max(r.n for r in results.values()))
+    ax.set_title("Failures over the same realisations")
+    return fig
+
+
+def disturbance_peak(result: MonteCarloResult) -> np.ndarray | None:
+    """Peak factor of the paper disturbance per realisation, scale·(1 + |a|) (the envelope's
+    maximum relative to the nominal coefficients), or ``None`` if it was not randomised."""
+    d = result.draws
+    if "amplitude" not in d:
+        return None
+    return d["scale"] * (1.0 + np.abs(d["amplitude"]))
+
+
+def failure_rate_figure(results: Mapping[str, MonteCarloResult], bins: int = 10):
+    """Failure (divergence) rate against the disturbance peak factor scale·(1 + |a|), binned
+    equally; the realisation count of each bin is printed above it."""
+    fig = figure(8.0, 4.5)
+    ax = fig.add_subplot()
+    drawn = False
+    for label, r in results.items():
+        x = disturbance_peak(r)
+        if x is None:
+            continue
+        lo, hi = float(x.min()), float(x.max())
+        edges = np.linspace(lo, hi if hi > lo else lo + 1e-9, bins + 1)
+        which = np.clip(np.digitize(x, edges) - 1, 0, bins - 1)
+        count = np.bincount(which, minlength=bins)
+        failed = np.bincount(which, weights=r.status.diverged.astype(float), minlength=bins)
+        centres = 0.5 * (edges[:-1] + edges[1:])
+        has = count > 0
+        (line,) = ax.plot(
+            centres[has], failed[has] / count[has], "o-", label=f"{label} ({_failure_note(r)})"
+        )
+        for xc, c, f in zip(centres[has], count[has], failed[has], strict=True):
+            ax.annotate(
+                f"{int(f)}/{int(c)}",
+                (xc, f / c),
+                textcoords="offset points",
+                xytext=(0, 6),
+                ha="center",
+                fontsize="x-small",
+                color=line.get_color(),
+            )
+        drawn = True
+    if not drawn:
+        ax.text(
+            0.5,
+            0.5,
+            "the paper disturbance's amplitude was not randomised",
+            ha="center",
+            va="center",
+            transform=ax.transAxes,
+            color="0.3",
+        )
+    ax.set_xlabel("disturbance peak factor scale·(1 + |a|) [-]")
+    ax.set_ylabel("failure rate [-]")
+    ax.set_ylim(-0.05, 1.05)
+    ax.grid(True, lw=0.4, alpha=0.5)
+    if drawn:
+        ax.legend(fontsize="small")
+    ax.set_title("Divergence rate against disturbance amplitude")
+    return fig
+
 
 # ----------------------------------------------------------------------------- output
 
@@ -364,3 +511,13 @@ def save(fig: Figure, path: str | PathLike) -> None:
     """Write ``fig`` as PNG at 120 dpi, then release it."""
     fig.savefig(path, dpi=DPI, format="png")
     fig.clear()
+
+
+def save_into(out, fig: Figure, name: str, dpi: int = DPI):
+    """Write ``fig`` as PNG file ``name`` of ``out`` (a ``jaxauv.outputs.RunOutputs``, staged,
+    or a directory) atomically, then release it; returns the path written."""
+    from jaxauv import outputs
+
+    if isinstance(out, outputs.RunOutputs):
+        return out.save_figure(fig, name, dpi)
+    return outputs.save_figure(fig, pathlib.Path(out) / name, dpi)

@@ -2161,11 +2161,11 @@ def reproduce(out: pathlib.Path, quick: bool = False, log=_log) -> dict:
     calibration studies beside the report) are left alone.
 
     Raises:
-        jaxauv.cli.CommandError: ``out`` cannot be written, holds another command's run, or is
+        jaxauv_cli.CommandError: ``out`` cannot be written, holds another command's run, or is
             being written by another run (checked before the study runs).
-        jaxauv.cli.OutputFailure: a file could not be written; ``out`` keeps its earlier run.
+        jaxauv_cli.OutputFailure: a file could not be written; ``out`` keeps its earlier run.
     """
-    from jaxauv.cli import output_failure, start_outputs
+    from jaxauv_cli import output_failure, start_outputs
 
     start = time.perf_counter()
     out = pathlib.Path(out)

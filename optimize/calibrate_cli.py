@@ -25,7 +25,7 @@ import pathlib
 
 import numpy as np
 
-from jaxauv.cli import CommandError, prepare_output_dir
+from jaxauv_cli import CommandError, prepare_output_dir
 
 
 def register(subparsers) -> None:

@@ -25,10 +25,10 @@ import shlex
 
 import numpy as np
 
-from jaxauv.cli import CommandError, load_config_file
 from jaxauv.controllers import FuzzyPIDController
 from jaxauv.fuzzy import DEFUZZ_METHODS
 from jaxauv.scenario import build_scenario
+from jaxauv_cli import CommandError, load_config_file
 from optimize.targets import GROUPS, RULE_MODES
 
 FIGURES = ("loss", "membership", "surfaces", "mc_histogram")
@@ -178,8 +178,8 @@ def _interrupted_message(args: argparse.Namespace, checkpoint_file: pathlib.Path
 def run(args: argparse.Namespace) -> int:
     """``jaxauv tune``: tune, then write tuned.toml, log.csv, summary.json and figures."""
     import optimize
-    from jaxauv.cli import output_failure, start_outputs
-    from jaxauv.interrupts import exit_on_signal
+    from jaxauv_cli import output_failure, start_outputs
+    from jaxauv_cli.interrupts import exit_on_signal
 
     _check_arguments(args)
     config = load_config_file(args.scenario)

@@ -15,7 +15,7 @@ import math
 import jax
 import numpy as np
 
-from jaxauv.closed_loop import summarize_batch
+from jaxauv.closed_loop import simulate_batch
 from jaxauv.scenario import Scenario
 from jaxauv.uncertainty import UncertaintySpec, sample_scenarios
 
@@ -25,7 +25,7 @@ def held_out(scenario: Scenario, spec: UncertaintySpec, key: jax.Array | int, n:
     """Per-realisation ``mse`` [m²], ``mae`` [m], ``max_error`` [m], ``control_effort`` and
     ``bad`` (diverged) of realisations 0 … n−1 of ``scenario`` under ``spec`` from ``key``."""
     batch, _ = sample_scenarios(scenario, spec, key, n)
-    summary = jax.device_get(summarize_batch(batch))
+    summary = jax.device_get(simulate_batch(batch, record=False))
     return {
         "mse": np.asarray(summary.mse),
         "mae": np.asarray(summary.mae),

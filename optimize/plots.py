@@ -1,9 +1,9 @@
 """Figures of a tuning run: loss curves, membership functions and control surfaces before and
 after, Monte Carlo histograms before and after.
 
-Like ``jaxauv.plots``, figures are built on the Agg canvas without ``pyplot``; save them with
-``jaxauv.plots.save``. Everything here draws arrays; the fuzzy surfaces are evaluated with
-``jaxauv.fuzzy.infer`` (no simulation).
+Like ``jaxauv.plots``, figures are built on ``jaxauv.plots.figure`` (the Agg canvas, without
+``pyplot``); save them with ``jaxauv.plots.save`` or ``save_into``. Everything here draws
+arrays; the fuzzy surfaces are evaluated with ``jaxauv.fuzzy.infer`` (no simulation).
 """
 
 from __future__ import annotations
@@ -12,26 +12,20 @@ from collections.abc import Mapping, Sequence
 
 import jax.numpy as jnp
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from jaxauv import fuzzy
+from jaxauv.plots import figure
 
 INPUT_NAMES = ("e", "ec")
 OUTPUT_NAMES = ("Δk_p", "Δk_i", "Δk_d")
-
-
-def _figure(width: float, height: float) -> Figure:
-    fig = Figure(figsize=(width, height), layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
 
 
 def loss_curves(logs: Mapping[str, Sequence[dict]], title: str = "Tuning") -> Figure:
     """Training loss per step (thin) and validation loss at each validation (markers), per
     run; x is the simulated realisation runs so far, so runs of different kinds compare at
     equal simulation budget."""
-    fig = _figure(8.0, 4.0 + 0.18 * len(logs))
+    fig = figure(8.0, 4.0 + 0.18 * len(logs))
     ax = fig.add_subplot()
     for i, (label, log) in enumerate(logs.items()):
         color = f"C{i % 10}"
@@ -64,7 +58,7 @@ def _grades(system: fuzzy.FuzzySystem, centres, widths, universe, points: int = 
 
 def membership_functions(before: fuzzy.FuzzySystem, after: fuzzy.FuzzySystem) -> Figure:
     """The five variables' membership functions: original dashed, tuned solid."""
-    fig = _figure(11.0, 6.0)
+    fig = figure(11.0, 6.0)
     axes = fig.subplots(2, 3).ravel()
     panels = [("input", i, INPUT_NAMES[i]) for i in range(2)]
     panels += [("output", o, OUTPUT_NAMES[o]) for o in range(3)]
@@ -97,7 +91,7 @@ def control_surfaces(before: fuzzy.FuzzySystem, after: fuzzy.FuzzySystem,
     E, EC = np.meshgrid(e, ec, indexing="ij")
     surfaces = [np.asarray(fuzzy.infer(s, jnp.asarray(E), jnp.asarray(EC)))
                 for s in (before, after)]
-    fig = _figure(12.0, 7.0)
+    fig = figure(12.0, 7.0)
     axes = fig.subplots(2, 3)
     for o in range(3):
         lo = min(s[..., o].min() for s in surfaces)
@@ -119,7 +113,7 @@ def mse_histograms(results: Mapping[str, Mapping[str, np.ndarray]], bins: int = 
                    title: str = "Held-out Monte Carlo MSE") -> Figure:
     """Histograms of per-realisation MSE [m²] of the runs that stayed valid, shared bins, one
     per entry (``{"mse": (N,), "bad": (N,)}``), failures in the legend."""
-    fig = _figure(8.0, 4.5)
+    fig = figure(8.0, 4.5)
     ax = fig.add_subplot()
     values = {k: np.asarray(r["mse"])[~np.asarray(r["bad"])] for k, r in results.items()}
     finite = np.concatenate([v[np.isfinite(v)] for v in values.values()] + [np.zeros(0)])

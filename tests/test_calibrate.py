@@ -8,9 +8,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxauv.cli import main
 from jaxauv.scenario import paper_config
 from jaxauv.scenario_file import load_scenario, save_scenario
+from jaxauv_cli import main
 from optimize import calibrate as cal
 from optimize.calibration_file import check_calibration, load_calibration, read_calibration
 

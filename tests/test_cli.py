@@ -23,7 +23,10 @@ import numpy as np
 import pytest
 
 import jaxauv
-from jaxauv import cli, metrics, plots
+import jaxauv_cli as cli
+from jaxauv import metrics, plots
+from jaxauv_cli import app
+from jaxauv_cli.simulate import FIGURES
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -101,7 +104,7 @@ def test_simulate_writes_every_output(simulated):
     code, stdout, out = simulated
     assert code == 0
     expected = {"trajectory.npz", "metrics.json", "manifest.json"} | {
-        f"{f}.png" for f in cli.FIGURES
+        f"{f}.png" for f in FIGURES
     }
     assert expected == {
         "trajectory.npz", "metrics.json", "manifest.json", "path_3d.png", "path_xy.png",
@@ -115,7 +118,7 @@ def test_simulate_writes_every_output(simulated):
     }
     for name in expected:
         assert (out / name).stat().st_size > 0, name
-    for name in cli.FIGURES:
+    for name in FIGURES:
         assert (out / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
     assert "MSE" in stdout and "MAE" in stdout and "status: ok" in stdout and str(out) in stdout
 
@@ -254,7 +257,7 @@ def test_no_command_prints_usage_exit_2(capsys):
 def test_help_subprocess_lists_simulate():
     # cwd = the repository, so the package imports from the checkout under test.
     result = subprocess.run(
-        [sys.executable, "-m", "jaxauv.cli", "--help"],
+        [sys.executable, "-m", "jaxauv_cli", "--help"],
         cwd=REPO_ROOT, capture_output=True, text=True, timeout=120,
     )
     assert result.returncode == 0, result.stderr
@@ -266,7 +269,7 @@ def test_help_subprocess_lists_simulate():
 
 PLUGIN = textwrap.dedent(
     """\
-    from jaxauv.cli import CommandError
+    from jaxauv_cli import CommandError
 
     def register(subparsers):
         p = subparsers.add_parser("{name}", help="test command")
@@ -290,7 +293,7 @@ def test_builtin_command_modules(tmp_path, monkeypatch, capsys):
     monkeypatch.syspath_prepend(str(tmp_path))
     _write_module(tmp_path, "jaxauv_test_builtin", PLUGIN.format(name="hello"))
     modules = ("jaxauv_test_not_written_yet", "jaxauv_test_builtin")
-    monkeypatch.setattr(cli, "BUILTIN_COMMAND_MODULES", modules)
+    monkeypatch.setattr(app, "BUILTIN_COMMAND_MODULES", modules)
     assert cli.main(["hello"]) == 7
     assert capsys.readouterr().out.strip() == "ran hello"
     assert cli.main(["hello", "--fail"]) == 2
@@ -301,7 +304,7 @@ def test_builtin_command_modules(tmp_path, monkeypatch, capsys):
 def test_builtin_module_with_a_broken_import_is_not_hidden(tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(tmp_path))
     _write_module(tmp_path, "jaxauv_test_broken", "import jaxauv_test_no_such_dependency\n")
-    monkeypatch.setattr(cli, "BUILTIN_COMMAND_MODULES", ("jaxauv_test_broken",))
+    monkeypatch.setattr(app, "BUILTIN_COMMAND_MODULES", ("jaxauv_test_broken",))
     with pytest.raises(ModuleNotFoundError, match="jaxauv_test_no_such_dependency"):
         cli.build_parser()
 
@@ -313,8 +316,8 @@ def test_entry_point_commands(tmp_path, monkeypatch, capsys):
     _write_module(tmp_path, "jaxauv_test_plugin", PLUGIN.format(name="tune"))
     _write_module(tmp_path, "jaxauv_test_bad_plugin", "raise RuntimeError('boom')\n")
     points = [
-        md.EntryPoint("tune", "jaxauv_test_plugin:register", cli.ENTRY_POINT_GROUP),
-        md.EntryPoint("bad", "jaxauv_test_bad_plugin:register", cli.ENTRY_POINT_GROUP),
+        md.EntryPoint("tune", "jaxauv_test_plugin:register", app.ENTRY_POINT_GROUP),
+        md.EntryPoint("bad", "jaxauv_test_bad_plugin:register", app.ENTRY_POINT_GROUP),
     ]
     seen = {}
 
@@ -322,8 +325,8 @@ def test_entry_point_commands(tmp_path, monkeypatch, capsys):
         seen["group"] = group
         return points
 
-    monkeypatch.setattr(cli, "BUILTIN_COMMAND_MODULES", ())
-    monkeypatch.setattr(cli.importlib.metadata, "entry_points", entry_points)
+    monkeypatch.setattr(app, "BUILTIN_COMMAND_MODULES", ())
+    monkeypatch.setattr(app.importlib.metadata, "entry_points", entry_points)
     assert cli.main(["tune"]) == 7
     captured = capsys.readouterr()
     assert seen["group"] == "jaxauv.commands"

@@ -89,21 +89,22 @@ def test_vmap_equals_separate_runs():
 
 
 def test_shared_and_batched_leaves_give_the_same_batch():
-    """summarize_batch keeps leaves equal across the batch once (checked on the host); inside
+    """simulate_batch keeps leaves equal across the batch once (checked on the host); inside
     jit every leaf counts as batched. Both give the same numbers, and a batch whose every
     leaf is shared (identical members) gives the single run's."""
     scenarios = _eight_scenarios()[:3]
     batch = stack(scenarios)
     shared = closed_loop.shared_leaves(batch)
     assert any(shared) and not all(shared)
-    host = jaxauv.summarize_batch(batch)
-    traced = jax.jit(jaxauv.summarize_batch)(batch)
+    host = jaxauv.simulate_batch(batch, record=False)
+    traced = jax.jit(lambda b: jaxauv.simulate_batch(b, record=False))(batch)
     for name in ("mse", "mae", "max_error", "control_effort"):
         np.testing.assert_allclose(getattr(host, name), getattr(traced, name), rtol=1e-12)
     same = stack([scenarios[0]] * 3)
     assert all(closed_loop.shared_leaves(same))
     alone = jaxauv.summarize(scenarios[0])
-    np.testing.assert_allclose(jaxauv.summarize_batch(same).mse, np.full(3, alone.mse), rtol=1e-12)
+    summary = jaxauv.simulate_batch(same, record=False)
+    np.testing.assert_allclose(summary.mse, np.full(3, alone.mse), rtol=1e-12)
 
 
 def test_jit_equals_eager():
@@ -184,7 +185,7 @@ def test_batch_varying_one_plant_mass_only():
         dataclasses.replace(base, plant=dataclasses.replace(base.plant, m11=base.plant.m11 * f))
         for f in (0.8, 1.25)
     ]
-    batch = jaxauv.summarize_batch(stack(members))
+    batch = jaxauv.simulate_batch(stack(members), record=False)
     for i, member in enumerate(members):
         alone = jaxauv.summarize(member)
         np.testing.assert_allclose(batch.mse[i], alone.mse, rtol=1e-12)

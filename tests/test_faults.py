@@ -24,7 +24,9 @@ import time
 import numpy as np
 import pytest
 
-from jaxauv import cli, monte_carlo, outputs
+import jaxauv_cli as cli
+import jaxauv_cli.simulate
+from jaxauv import monte_carlo, outputs
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[1]
 # Long enough for a loaded CI machine, far below a hang.
@@ -117,7 +119,7 @@ def test_bad_scenario_is_one_line_exit_2(tmp_path, capsys, monkeypatch, extra, p
     def compile_and_run(scenario):
         raise AssertionError("a refused scenario reached the compiler")
 
-    monkeypatch.setattr(cli, "timed_simulate", compile_and_run)
+    monkeypatch.setattr(cli.simulate, "timed_simulate", compile_and_run)
     code, _, err = _run_main(["simulate", str(path), "--out", str(tmp_path / "o")], capsys)
     assert code == 2
     _assert_one_line(err, "simulate", *parts)
@@ -512,7 +514,7 @@ def _jaxauv(argv: list[str], file_size_limit: int | None = None) -> list[str]:
             "signal.signal(signal.SIGXFSZ, signal.SIG_IGN); resource.setrlimit("
             f"resource.RLIMIT_FSIZE, ({file_size_limit}, {file_size_limit})); "
         )
-    code += f"sys.argv = ['jaxauv', *{argv!r}]; runpy.run_module('jaxauv.cli', run_name='__main__')"
+    code += f"sys.argv = ['jaxauv', *{argv!r}]; runpy.run_module('jaxauv_cli', run_name='__main__')"
     return [sys.executable, "-c", code]
 
 

@@ -40,7 +40,8 @@ SCRIPT = textwrap.dedent(
     sys.path.insert(0, "tests")
     from test_float32 import CASES, case_scenario
     import jaxauv
-    from jaxauv import metrics, monte_carlo as mc
+    from jaxauv import metrics
+    from jaxauv_cli import montecarlo as mc
 
     assert not jax.config.jax_enable_x64
     out = {"runs": []}

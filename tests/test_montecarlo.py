@@ -26,6 +26,8 @@ from jaxauv import uncertainty as unc
 from jaxauv.closed_loop import simulate
 from jaxauv.disturbance import GaussMarkovCurrent
 from jaxauv.scenario import build_scenario, paper_config, paper_scenario, stack
+from jaxauv_cli import montecarlo as mc_cli
+from jaxauv_cli.progress import ProgressBar
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "jaxauv" / "scenarios"
@@ -145,7 +147,7 @@ def with_absurd_member():
     ]
     absurd = build_scenario(config | {"controller": config["controller"] | {"kp0": [1e4] * 3}})
     batch = stack([good[0], absurd, good[1]])
-    return good, mc.run_batch(batch, chunk_size=2, trajectories=True, downsample=1)
+    return good, mc.montecarlo(batch, chunk_size=2, trajectories=True, downsample=1)
 
 
 def test_diverging_member_is_flagged_and_others_match_alone(with_absurd_member):
@@ -346,7 +348,7 @@ def _free_port() -> int:
 def test_cli_writes_outputs_and_refuses_bad_files(tmp_path, capsys):
     scenario = _study_file(tmp_path)
     out = tmp_path / "out"
-    rc = mc.main([str(scenario), "--n", "6", "--out", str(out), "--duration", "2", "--quiet"])
+    rc = mc_cli.main([str(scenario), "--n", "6", "--out", str(out), "--duration", "2", "--quiet"])
     assert rc == 0
     assert {p.name for p in out.iterdir()} >= {
         "metrics.npz",
@@ -367,10 +369,10 @@ def test_cli_writes_outputs_and_refuses_bad_files(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text("[montecarlo]\nn = -3\n")
     capsys.readouterr()
-    assert mc.main([str(bad), "--out", str(tmp_path / "x")]) == 2
+    assert mc_cli.main([str(bad), "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "montecarlo.n is -3" in err, err
-    assert mc.main([str(tmp_path / "missing.toml"), "--out", str(tmp_path / "x")]) == 2
+    assert mc_cli.main([str(tmp_path / "missing.toml"), "--out", str(tmp_path / "x")]) == 2
 
 
 STUDY_RUNS = {
@@ -409,7 +411,7 @@ def test_cli_over_two_processes_equals_one(tmp_path):
     env["JAX_COORDINATOR_BIND_ADDRESS"] = f"127.0.0.1:{port}"
     procs = [
         subprocess.Popen(
-            [sys.executable, "-m", "jaxauv.monte_carlo", *args, "--out", str(out),
+            [sys.executable, "-m", "jaxauv_cli.montecarlo", *args, "--out", str(out),
              "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2", "--process-id", str(i)],
             env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )
@@ -428,7 +430,7 @@ def test_cli_over_two_processes_equals_one(tmp_path):
     assert (summary["processes"], summary["devices"], summary["chunk_size"]) == (2, 2, 4)
 
     one = tmp_path / "one"
-    assert mc.main([*args, "--out", str(one), "--quiet"]) == 0
+    assert mc_cli.main([*args, "--out", str(one), "--quiet"]) == 0
     assert json.loads((one / "summary.json").read_text())["processes"] == 1
     two_processes, one_process = np.load(out / "metrics.npz"), np.load(one / "metrics.npz")
     assert sorted(two_processes.files) == sorted(one_process.files)
@@ -438,7 +440,7 @@ def test_cli_over_two_processes_equals_one(tmp_path):
 
 @pytest.mark.parametrize("option", [("--num-processes", "0"), ("--process-id", "-1")])
 def test_cli_refuses_bad_process_options(tmp_path, capsys, option):
-    rc = mc.main([str(_study_file(tmp_path)), "--out", str(tmp_path / "x"), *option])
+    rc = mc_cli.main([str(_study_file(tmp_path)), "--out", str(tmp_path / "x"), *option])
     assert rc == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and f"{option[0]} is {option[1]}" in err, err
@@ -500,7 +502,7 @@ def test_progress_of_a_default_study_moves_several_times():
     then moves MIN_CHUNKS times (one chunk would jump from compiling to done)."""
     stream = io.StringIO()
     base = paper_scenario("ellipse", "pid1", duration=0.5)
-    bar = mc.ProgressBar(stream=stream)
+    bar = ProgressBar(stream=stream)
     result = mc.montecarlo(base, 256, 3, progress=bar)
     lines = stream.getvalue().splitlines()
     assert result.n_chunks == mc.MIN_CHUNKS and result.chunk_size == 32

@@ -21,9 +21,10 @@ import pytest
 from conftest import tree_allclose
 from hypothesis import given, settings
 
+import jaxauv_cli as cli
 import optimize
 import optimize.cli
-from jaxauv import cli, fuzzy
+from jaxauv import fuzzy
 from jaxauv.fuzzy import paper_rule_indices
 from jaxauv.scenario import build_scenario, paper_config
 from jaxauv.scenario_file import dump_config, load_config, load_scenario, validate

@@ -1,6 +1,6 @@
 """``jaxauv reproduce``: the smoke run's outputs, and the committed full run's numbers.
 
-The quick run goes through ``jaxauv.cli.main`` in-process (as a user would call it) and is
+The quick run goes through ``jaxauv_cli.main`` in-process (as a user would call it) and is
 checked against the paper's printed Table 5, typed in here from the paper, not taken from
 ``jaxauv.reproduce``. The committed ``experiments/results/tables.json`` is checked against a
 fresh computation of the numbers that do not depend on the run's horizon: Table 5 and the
@@ -23,7 +23,8 @@ import sys
 import numpy as np
 import pytest
 
-from jaxauv import cli, outputs, reproduce
+import jaxauv_cli as cli
+from jaxauv import outputs, reproduce
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[1]
 COMMITTED = REPO_ROOT / "experiments" / "results"
