@@ -522,127 +522,158 @@ def tune(
     if count(setup.mask) == 0:
         raise ValueError(f"targets {targets!r} select nothing to tune")
     check_batch_memory("batch_size", batch_size, setup.train_base, setup.train_spec)
-    initial_raw = setup.space.encode()
-    trainable, frozen = partition(initial_raw, setup.mask)
-    opt_state = optimizer.init(trainable)
-    update = jax.jit(optimizer.update)
-
     out_dir = pathlib.Path(out) if out is not None else None
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         outputs.remove_temporaries(out_dir, (CHECKPOINT_FILE, LOG_FILE))  # of a killed write
-    state = {"step": 0, "best_step": 0, "best_validation": math.inf, "log": [],
-             "elapsed": 0.0}
-    best = trainable
-    validation_before = validation_best = None
-    path = out_dir / CHECKPOINT_FILE if out_dir is not None else None
-    fingerprint = setup.fingerprint() | {
-        "optimizer_digest": optimizer_digest(optimizer, trainable),
-        "batch_size": batch_size,
-        "validation_every": validation_every,
-        "segment": segment,
-    }
-    if resume and path is not None and path.exists():
+    run = _TuneRun(setup, optimizer, steps=steps, batch_size=batch_size,
+                   validation_every=validation_every, segment=segment, out_dir=out_dir,
+                   callback=callback)
+    if resume and run.path is not None and run.path.exists():
+        run.restore(validation_size)
+    run.start(_progress(progress, steps, batch_size, objective))
+    if run.state["step"] == 0 and not run.state["log"]:
+        run.first_validation()
+    for t in range(run.state["step"], steps):
+        run.train_step(t, checkpoint)
+    return run.result()
+
+
+class _TuneRun:
+    """The state of one ``tune`` call as it runs: the parameters and optimizer state, the best
+    so far, the log and checkpoint state, and this session's timings (without compilation)."""
+
+    def __init__(self, setup: Setup, optimizer, *, steps: int, batch_size: int,
+                 validation_every: int, segment: int | None, out_dir: pathlib.Path | None,
+                 callback: Callable[[dict], None] | None) -> None:
+        self.setup, self.objective = setup, setup.objective
+        self.steps, self.batch_size, self.validation_every = steps, batch_size, validation_every
+        self.segment, self.out_dir, self.callback = segment, out_dir, callback
+        self.initial_raw = setup.space.encode()
+        self.trainable, self.frozen = partition(self.initial_raw, setup.mask)
+        self.opt_state = optimizer.init(self.trainable)
+        self.update = jax.jit(optimizer.update)
+        self.state = {"step": 0, "best_step": 0, "best_validation": math.inf, "log": [],
+                      "elapsed": 0.0}
+        self.best = self.trainable
+        self.validation_before = self.validation_best = None
+        self.path = out_dir / CHECKPOINT_FILE if out_dir is not None else None
+        self.fingerprint = setup.fingerprint() | {
+            "optimizer_digest": optimizer_digest(optimizer, self.trainable),
+            "batch_size": batch_size, "validation_every": validation_every, "segment": segment,
+        }
+        self.timing = {"steps": 0, "step_s": 0.0, "validations": 0, "validation_s": 0.0}
+
+    def restore(self, validation_size: int) -> None:
+        """Continue from the checkpoint at ``self.path`` (of this same setup)."""
+        path = self.path
         template_val = _validation_template(validation_size)
         meta = ckpt.read_meta(path)  # a foreign setup is named before its arrays are read
-        _check_fingerprint(meta["fingerprint"], fingerprint, path)
+        _check_fingerprint(meta["fingerprint"], self.fingerprint, path)
         trees, meta = ckpt.load(path, {
-            "trainable": trainable, "opt_state": opt_state, "best": trainable,
+            "trainable": self.trainable, "opt_state": self.opt_state, "best": self.trainable,
             "validation_before": template_val, "validation_best": template_val,
         }, finite=("trainable", "opt_state", "best"))
-        state = _checked_state(meta["state"], path)
-        if steps < state["step"]:
+        self.state = _checked_state(meta["state"], path)
+        if self.steps < self.state["step"]:
             raise ValueError(
-                f"steps is {steps}, but {path} is at step {state['step']}; expected steps >= "
-                f"{state['step']} (a resumed run continues from its checkpoint; it cannot go "
-                "back)"
+                f"steps is {self.steps}, but {path} is at step {self.state['step']}; expected "
+                f"steps >= {self.state['step']} (a resumed run continues from its checkpoint; "
+                "it cannot go back)"
             )
-        trainable, opt_state, best = trees["trainable"], trees["opt_state"], trees["best"]
-        validation_before = {k: np.asarray(v) for k, v in trees["validation_before"].items()}
-        validation_best = {k: np.asarray(v) for k, v in trees["validation_best"].items()}
+        self.trainable, self.opt_state = trees["trainable"], trees["opt_state"]
+        self.best = trees["best"]
+        self.validation_before = {k: np.asarray(v) for k, v in trees["validation_before"].items()}
+        self.validation_best = {k: np.asarray(v) for k, v in trees["validation_best"].items()}
 
-    report = _progress(progress, steps, batch_size, objective)
-    started = time.perf_counter() - state["elapsed"]
-    # This session's timings without compilation, for the per-step time, the rate and the ETA.
-    timing = {"steps": 0, "step_s": 0.0, "validations": 0, "validation_s": 0.0}
-    if state["step"] > 0:
-        _note(report, f"resuming from step {state['step']} of {path} (best validation "
-                      f"{significant(state['best_validation'], 4)} at step {state['best_step']})"
-                      f"; running to step {steps}")
+    def start(self, report) -> None:
+        """Start the clock (counting a resumed run's earlier time) and the progress report."""
+        self.report = report
+        self.started = time.perf_counter() - self.state["elapsed"]
+        if self.state["step"] > 0:
+            _note(report, f"resuming from step {self.state['step']} of {self.path} (best "
+                          f"validation {significant(self.state['best_validation'], 4)} at step "
+                          f"{self.state['best_step']}); running to step {self.steps}")
 
-    def save() -> None:
-        if out_dir is None:
+    def save(self) -> None:
+        if self.out_dir is None:
             return
-        state["elapsed"] = time.perf_counter() - started
-        ckpt.save(path, {
-            "trainable": trainable, "opt_state": opt_state, "best": best,
-            "validation_before": _fields(validation_before),
-            "validation_best": _fields(validation_best),
-        }, {"fingerprint": fingerprint, "state": state})
-        write_log(out_dir / LOG_FILE, state["log"])
+        self.state["elapsed"] = time.perf_counter() - self.started
+        ckpt.save(self.path, {
+            "trainable": self.trainable, "opt_state": self.opt_state, "best": self.best,
+            "validation_before": _fields(self.validation_before),
+            "validation_best": _fields(self.validation_best),
+        }, {"fingerprint": self.fingerprint, "state": self.state})
+        write_log(self.out_dir / LOG_FILE, self.state["log"])
 
-    def remaining(step: int) -> float:
+    def remaining(self, step: int) -> float:
         """Seconds left after ``step``: its mean step and validation times, still to come."""
+        timing = self.timing
         if not timing["steps"]:
             return math.nan
         per_step = timing["step_s"] / timing["steps"]
         per_validation = timing["validation_s"] / max(timing["validations"], 1)
-        return (steps - step) * per_step + _validations(step, steps, validation_every) * (
-            per_validation)
+        return (self.steps - step) * per_step + _validations(
+            step, self.steps, self.validation_every) * per_validation
 
-    def record(row: dict) -> None:
-        row["elapsed_s"] = time.perf_counter() - started
-        state["log"].append(row)
-        if report is not None:
+    def record(self, row: dict) -> None:
+        row["elapsed_s"] = time.perf_counter() - self.started
+        self.state["log"].append(row)
+        if self.report is not None:
+            timing = self.timing
             per_step = timing["step_s"] / timing["steps"] if timing["steps"] else math.nan
-            report(row, (state["best_step"], state["best_validation"]), per_step,
-                   batch_size / per_step if per_step > 0 else math.nan, remaining(row["step"]))
-        if callback is not None:
-            callback(row)
+            self.report(row, (self.state["best_step"], self.state["best_validation"]), per_step,
+                        self.batch_size / per_step if per_step > 0 else math.nan,
+                        self.remaining(row["step"]))
+        if self.callback is not None:
+            self.callback(row)
 
-    def validate_now(row: dict) -> float:
+    def validate_now(self, row: dict) -> float:
         """Validate; returns the seconds it spent compiling."""
-        nonlocal best, validation_before, validation_best
         begin = time.perf_counter()
         with CompileTimer() as compiling:
-            results = validate(setup, trainable, frozen)
-        timing["validations"] += 1
-        timing["validation_s"] += time.perf_counter() - begin - compiling.seconds
-        row.update(validation_row(results, objective))
-        if validation_before is None:
-            validation_before = results
-        if row["val_loss"] < state["best_validation"]:
-            state["best_validation"], state["best_step"] = row["val_loss"], row["step"]
-            best, validation_best = trainable, results
+            results = validate(self.setup, self.trainable, self.frozen)
+        self.timing["validations"] += 1
+        self.timing["validation_s"] += time.perf_counter() - begin - compiling.seconds
+        row.update(validation_row(results, self.objective))
+        if self.validation_before is None:
+            self.validation_before = results
+        if row["val_loss"] < self.state["best_validation"]:
+            self.state["best_validation"], self.state["best_step"] = row["val_loss"], row["step"]
+            self.best, self.validation_best = self.trainable, results
         return compiling.seconds
 
-    if state["step"] == 0 and not state["log"]:
+    def first_validation(self) -> None:
+        """Step 0: validate the input, log and checkpoint it."""
         row = {"step": 0, "realisation_runs": 0}
-        n_val = int(setup.validation_batch.initial_state.shape[0])
-        _note(report, f"compiling the validation ({n_val} realisations of "
-                      f"{setup.validation_base.n_samples} samples) ...")
-        row["compile_s"] = validate_now(row)
-        _note(report, f"validation compiled in {row['compile_s']:.1f} s, ran in "
-                      f"{timing['validation_s']:.2f} s")
-        record(row)
-        save()
+        n_val = int(self.setup.validation_batch.initial_state.shape[0])
+        _note(self.report, f"compiling the validation ({n_val} realisations of "
+                           f"{self.setup.validation_base.n_samples} samples) ...")
+        row["compile_s"] = self.validate_now(row)
+        _note(self.report, f"validation compiled in {row['compile_s']:.1f} s, ran in "
+                           f"{self.timing['validation_s']:.2f} s")
+        self.record(row)
+        self.save()
 
-    for t in range(state["step"], steps):
+    def train_step(self, t: int, checkpoint: bool) -> None:
+        """Optimizer step t + 1 on training batch t; validate and checkpoint when it is due."""
+        setup, batch_size, timing = self.setup, self.batch_size, self.timing
         first = timing["steps"] == 0
         if first:
-            _note(report, f"compiling the gradient ({batch_size} realisations of "
-                          f"{setup.train_base.n_samples} samples) ...")
+            _note(self.report, f"compiling the gradient ({batch_size} realisations of "
+                               f"{setup.train_base.n_samples} samples) ...")
         begin = time.perf_counter()
         with CompileTimer() as compiling:
             batch = setup.train_batch(t * batch_size, batch_size)
-            loss, grad, info = loss_and_grad(trainable, frozen, setup.mask, setup.space, batch,
-                                             objective, checkpoint, segment)
-            updates, opt_state = update(grad, opt_state, trainable)
-            trainable = optax.apply_updates(trainable, updates)
+            loss, grad, info = loss_and_grad(self.trainable, self.frozen, setup.mask,
+                                             setup.space, batch, self.objective, checkpoint,
+                                             self.segment)
+            updates, self.opt_state = self.update(grad, self.opt_state, self.trainable)
+            self.trainable = optax.apply_updates(self.trainable, updates)
             row = {
                 "step": t + 1,
                 "train_loss": float(loss),
-                "train_penalty": penalty_part(info["loss"], info["bad"], objective),
+                "train_penalty": penalty_part(info["loss"], info["bad"], self.objective),
                 "train_failures": int(np.sum(np.asarray(info["bad"]))),
                 "grad_norm": float(optax.tree.norm(grad)),
                 "realisation_runs": (t + 1) * batch_size,
@@ -651,34 +682,36 @@ def tune(
         row["compile_s"] = compiling.seconds
         timing["steps"] += 1
         timing["step_s"] += row["step_s"]
-        state["step"] = t + 1
-        validating = (t + 1) % validation_every == 0 or t + 1 == steps
+        self.state["step"] = t + 1
+        validating = (t + 1) % self.validation_every == 0 or t + 1 == self.steps
         if validating:
-            row["compile_s"] += validate_now(row)
+            row["compile_s"] += self.validate_now(row)
         if first:
-            rate = significant(batch_size / row["step_s"]) if row["step_s"] > 0 else "-"
-            text = (f"gradient compiled in {compiling.seconds:.1f} s; a step takes "
-                    f"{significant(row['step_s'])} s ({rate} runs/s)")
-            if t + 1 < steps:
-                text += (f": estimated {duration(remaining(t + 1))} for the {steps - t - 1} "
-                         f"steps and {_validations(t + 1, steps, validation_every)} "
-                         f"validations left")
-            _note(report, text)
-        record(row)
+            self._note_first_step(t, compiling.seconds, row["step_s"])
+        self.record(row)
         if validating:
-            save()
+            self.save()
 
-    return TuneResult(
-        setup=setup,
-        initial_raw=initial_raw,
-        best_raw=combine(best, frozen, setup.mask),
-        final_raw=combine(trainable, frozen, setup.mask),
-        best_step=state["best_step"],
-        best_validation=state["best_validation"],
-        log=state["log"],
-        validation_before=validation_before,
-        validation_best=validation_best,
-    )
+    def _note_first_step(self, t: int, compile_s: float, step_s: float) -> None:
+        rate = significant(self.batch_size / step_s) if step_s > 0 else "-"
+        text = (f"gradient compiled in {compile_s:.1f} s; a step takes "
+                f"{significant(step_s)} s ({rate} runs/s)")
+        if t + 1 < self.steps:
+            text += (f": estimated {duration(self.remaining(t + 1))} for the "
+                     f"{self.steps - t - 1} steps and "
+                     f"{_validations(t + 1, self.steps, self.validation_every)} validations left")
+        _note(self.report, text)
+
+    def result(self) -> TuneResult:
+        mask, state = self.setup.mask, self.state
+        return TuneResult(
+            setup=self.setup, initial_raw=self.initial_raw,
+            best_raw=combine(self.best, self.frozen, mask),
+            final_raw=combine(self.trainable, self.frozen, mask),
+            best_step=state["best_step"], best_validation=state["best_validation"],
+            log=state["log"], validation_before=self.validation_before,
+            validation_best=self.validation_best,
+        )
 
 
 def _fields(results: Mapping | None) -> dict:
