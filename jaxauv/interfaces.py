@@ -26,12 +26,12 @@ The lane layout (batches)
 Components are written for **one** realisation, but the batch entry points
 (``simulate_batch`` and ``montecarlo``) run them on a whole batch at once without ``vmap``:
 each leaf's batch axis is moved to the **end** ("lanes", ``closed_loop.to_lanes``), and a
-leaf equal across the batch is kept once with a trailing axis of size 1. So inside a batched run a leaf documented as shape ``(5,)`` has
-shape ``(5, B)`` or ``(5, 1)``, a scalar leaf has shape ``(B,)`` or ``(1,)``, and the
-arguments a component receives (``s``, ``t``, ``X``, ``Measurement`` fields, ``held``) carry
-the same trailing lane axis. The loop's outputs are moved back (``closed_loop.from_lanes``)
-to a leading batch axis. A component stays correct under this layout when it keeps these
-invariants:
+leaf equal across the batch is kept once with a trailing axis of size 1. So inside a batched
+run a leaf documented as shape ``(5,)`` has shape ``(5, B)`` or ``(5, 1)``, a scalar leaf has
+shape ``(B,)`` or ``(1,)``, and the arguments a component receives (``s``, ``t``, ``X``,
+``Measurement`` fields, ``held``) carry the same trailing lane axis. The loop's outputs are
+moved back (``closed_loop.from_lanes``) to a leading batch axis. A component stays correct
+under this layout when it keeps these invariants:
 
 1. **Own axes first.** Index, slice, unpack and stack along the *leading* axes only:
    ``x[0]``, ``a, b, c = x``, ``jnp.stack([...])`` (axis 0), ``x[:, 0]`` on an (n, m) leaf.

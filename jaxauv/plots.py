@@ -102,8 +102,8 @@ def _prepare(runs: Runs) -> list[_Run]:
 
 
 def figure(width: float, height: float) -> Figure:
-    """An empty figure of ``width`` x ``height`` inches, constrained layout, on its own Agg
-    canvas (no ``pyplot``): the one every figure of jaxauv and optimize starts from."""
+    """An empty figure of ``width`` × ``height`` inches, constrained layout, on the Agg
+    canvas (no ``pyplot``, no display): the one figure helper of every drawing module."""
     fig = Figure(figsize=(width, height), layout="constrained")
     FigureCanvasAgg(fig)
     return fig

@@ -15,12 +15,7 @@ import jax
 from jaxauv_cli.common import PROG, USAGE_ERROR, CommandError, one_line
 from jaxauv_cli.progress import close_open_line
 
-BUILTIN_COMMAND_MODULES = (
-    "jaxauv_cli.simulate",
-    "jaxauv_cli.scenarios",
-    "jaxauv.reproduce",
-    "jaxauv_cli.montecarlo",
-)
+BUILTIN_COMMAND_MODULES = ("jaxauv_cli.simulate", "jaxauv_cli.scenarios", "jaxauv_cli.montecarlo")
 ENTRY_POINT_GROUP = "jaxauv.commands"
 
 

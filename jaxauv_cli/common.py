@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 import pathlib
-import tempfile
 from typing import Any
 
 import numpy as np
@@ -46,9 +45,10 @@ def one_line(message: str) -> str:
 
 
 def start_outputs(path: str | pathlib.Path, command: str, settings: dict):
-    """``jaxauv.outputs.RunOutputs`` for ``path``, made before anything runs: the directory is
-    created and checked, a half-done commit of a killed run finished and stale temporaries
-    deleted.
+    """``jaxauv.outputs.RunOutputs`` for ``path``, made before anything runs: every command's
+    one check of its output directory. The directory is created and checked, a half-done
+    commit of a killed run finished and stale temporaries deleted; ``settings`` (recorded in
+    the manifest) go through :func:`json_safe`.
 
     Raises:
         CommandError: the directory cannot be written, or holds another command's run.
@@ -59,25 +59,6 @@ def start_outputs(path: str | pathlib.Path, command: str, settings: dict):
         return outputs.RunOutputs(path, command, json_safe(settings))
     except OSError as err:  # OutputError (cannot write) or FileExistsError (another command's)
         raise CommandError(err.strerror or str(err)) from None
-
-
-def prepare_output_dir(path: str | pathlib.Path) -> pathlib.Path:
-    """Create ``path`` (and parents) and check that it can be written, before anything runs;
-    for a command whose files are not one committed set (``jaxauv calibrate``'s folder of
-    scenario files).
-
-    Raises:
-        CommandError: it cannot be created or written.
-    """
-    out = pathlib.Path(path)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=out, prefix=".jaxauv-write-check-"):
-            pass
-    except OSError as err:
-        reason = err.strerror or str(err)
-        raise CommandError(f"cannot write to output directory {out}: {reason}") from None
-    return out
 
 
 def output_failure(err: OSError, out) -> OutputFailure:

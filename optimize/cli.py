@@ -23,12 +23,10 @@ import math
 import pathlib
 import shlex
 
-import numpy as np
-
 from jaxauv.controllers import FuzzyPIDController
 from jaxauv.fuzzy import DEFUZZ_METHODS
 from jaxauv.scenario import build_scenario
-from jaxauv_cli import CommandError, load_config_file
+from jaxauv_cli import CommandError, load_config_file, write_json
 from optimize.targets import GROUPS, RULE_MODES
 
 FIGURES = ("loss", "membership", "surfaces", "mc_histogram")
@@ -187,7 +185,7 @@ def run(args: argparse.Namespace) -> int:
     scenario = build_scenario(config)
     out = pathlib.Path(args.out)
     settings = {k: v for k, v in vars(args).items() if k not in ("func", "argv")}
-    run_outputs = start_outputs(out, "tune", _json_safe(settings))
+    run_outputs = start_outputs(out, "tune", settings)
     checkpoint_file = out / optimize.training.CHECKPOINT_FILE
     try:
         if checkpoint_file.exists() and not args.resume:
@@ -262,7 +260,7 @@ def _tune_and_write(args, config, scenario, out, run_outputs, output_failure) ->
     try:
         optimize.save_tuned(config, values, run_outputs.path("tuned.toml"),
                             defuzz=tuned_defuzz_written, header=header)
-        run_outputs.write_json("summary.json", _json_safe(summary))
+        write_json(run_outputs, "summary.json", summary)
         if not args.no_plots:
             write_figures(run_outputs, result)
         for name in (optimize.training.CHECKPOINT_FILE, optimize.training.LOG_FILE):
@@ -295,8 +293,7 @@ def _loss_text(row: dict) -> str:
 def write_figures(out, result) -> list[pathlib.Path]:
     """loss.png, mc_histogram.png and, for a fuzzy PID, membership.png and surfaces.png, into
     ``out``: a directory or a ``jaxauv.outputs.RunOutputs``; each file written atomically."""
-    from jaxauv import outputs
-    from jaxauv.plots import DPI
+    from jaxauv.plots import save_into
     from optimize import plots
 
     paths = []
@@ -314,19 +311,5 @@ def write_figures(out, result) -> list[pathlib.Path]:
         figures["surfaces"] = lambda: plots.control_surfaces(before, after)
     for name in FIGURES:
         if name in figures:
-            fig = figures[name]()
-            if isinstance(out, outputs.RunOutputs):
-                paths.append(out.save_figure(fig, f"{name}.png", DPI))
-            else:
-                paths.append(outputs.save_figure(fig, pathlib.Path(out) / f"{name}.png", DPI))
+            paths.append(save_into(out, figures[name](), f"{name}.png"))
     return paths
-
-
-def _json_safe(x):
-    if isinstance(x, dict):
-        return {k: _json_safe(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json_safe(v) for v in x]
-    if isinstance(x, (float, np.floating)):
-        return float(x) if math.isfinite(x) else None
-    return x
