@@ -59,6 +59,7 @@ from jaxauv_cli.common import json_safe as json_safe  # noqa: E402
 from jaxauv_cli.common import load_config_file as load_config_file  # noqa: E402
 from jaxauv_cli.common import load_scenario_file as load_scenario_file  # noqa: E402
 from jaxauv_cli.common import output_failure as output_failure  # noqa: E402
+from jaxauv_cli.common import resume_command as resume_command  # noqa: E402
 from jaxauv_cli.common import start_outputs as start_outputs  # noqa: E402
 from jaxauv_cli.common import write_json as write_json  # noqa: E402
 from jaxauv_cli.progress import ProgressBar as ProgressBar  # noqa: E402

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import math
 import pathlib
+import shlex
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -59,6 +61,15 @@ def start_outputs(path: str | pathlib.Path, command: str, settings: dict):
         return outputs.RunOutputs(path, command, json_safe(settings))
     except OSError as err:  # OutputError (cannot write) or FileExistsError (another command's)
         raise CommandError(err.strerror or str(err)) from None
+
+
+def resume_command(args, fallback: Sequence[str]) -> str:
+    """The shell command that resumes a checkpointed run: ``jaxauv`` with the arguments it
+    was started with (``args.argv``, set by ``main``; else ``fallback``) and ``--resume``."""
+    argv = list(getattr(args, "argv", None) or fallback)
+    if "--resume" not in argv:
+        argv.append("--resume")
+    return shlex.join([PROG, *argv])
 
 
 def output_failure(err: OSError, out) -> OutputFailure:

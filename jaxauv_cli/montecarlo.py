@@ -27,6 +27,7 @@ from jaxauv import uncertainty as unc
 from jaxauv.precision import Float32Warning
 from jaxauv_cli.common import (
     PROG,
+    SCENARIO_HELP,
     CommandError,
     one_line,
     output_failure,
@@ -77,7 +78,7 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "scenario",
         metavar="SCENARIO",
-        help="scenario file (SPEC §9), or a shipped scenario's name (listed by `jaxauv scenarios`)",
+        help=SCENARIO_HELP,
     )
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.add_argument("--n", type=int, default=None, help="realisations (default: the table's n)")
@@ -178,7 +179,7 @@ def run_command(args: argparse.Namespace) -> int:
     Sets ``jax_enable_x64`` for the run (off with ``--float32``) and puts it back after."""
     x64 = jax.config.jax_enable_x64
     try:
-        jax.config.update("jax_enable_x64", not args.float32)  # SPEC: float64 by default
+        jax.config.update("jax_enable_x64", not args.float32)  # float64 by default
         with warnings.catch_warnings():
             if args.float32:  # asked for: no Float32Warning
                 warnings.simplefilter("ignore", Float32Warning)

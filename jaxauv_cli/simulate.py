@@ -44,7 +44,7 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "simulate",
         help="run one scenario file and write its trajectory, metrics and figures",
-        description="Run one scenario file (SPEC §9) and write trajectory.npz, metrics.json and "
+        description="Run one scenario file and write trajectory.npz, metrics.json and "
         f"the figures {', '.join(f + '.png' for f in FIGURES)} into the output directory.",
     )
     p.add_argument("scenario", metavar="SCENARIO", help=SCENARIO_HELP)

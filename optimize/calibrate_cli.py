@@ -22,11 +22,10 @@ import argparse
 import json
 import math
 import pathlib
-import shlex
 
 import numpy as np
 
-from jaxauv_cli import CommandError, json_safe, write_json
+from jaxauv_cli import CommandError, json_safe, resume_command, write_json
 
 
 def register(subparsers) -> None:
@@ -51,29 +50,18 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def _resume_command(args: argparse.Namespace) -> str:
-    argv = list(getattr(args, "argv", None)
-                or ["calibrate", str(args.calibration), "--out", str(args.out)])
-    if "--resume" not in argv:
-        argv.append("--resume")
-    return shlex.join(["jaxauv", *argv])
-
-
 def _interrupted_message(args: argparse.Namespace, checkpoint_file: pathlib.Path) -> str:
     """What a signal leaves: the last checkpoint (and its stage) and the command to resume."""
-    from optimize.checkpoint import read_meta
+    from optimize.checkpoint import interrupted_message
 
-    if not checkpoint_file.exists():
-        return "no checkpoint written yet (interrupted before the first one); nothing to resume"
-    try:
-        state = read_meta(checkpoint_file)["state"]
-        where = (f"gradient step {state['step']}" if state["global_done"]
-                 else f"global stage, {sum(x is not None for row in state['screen'] for x in row)}"
-                      " candidates screened")
-    except (ValueError, KeyError, TypeError):
-        return f"{checkpoint_file} could not be read back"
-    return (f"last checkpoint {checkpoint_file} ({where}) kept; resume with: "
-            f"{_resume_command(args)}")
+    def where(state: dict) -> str:
+        if state["global_done"]:
+            return f"gradient step {state['step']}"
+        screened = sum(x is not None for row in state["screen"] for x in row)
+        return f"global stage, {screened} candidates screened"
+
+    resume = resume_command(args, ["calibrate", str(args.calibration), "--out", str(args.out)])
+    return interrupted_message(checkpoint_file, where, resume)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -14,8 +14,10 @@ from __future__ import annotations
 import io
 import json
 import os
+import pathlib
 import zipfile
 import zlib
+from collections.abc import Callable
 from typing import Any
 
 import jax
@@ -151,3 +153,16 @@ def load(
                 loaded.append(jax.numpy.asarray(value))
             out[name] = jax.tree_util.tree_unflatten(treedef, loaded)
     return out, meta
+
+
+def interrupted_message(path: pathlib.Path, where: Callable[[dict], str], resume: str) -> str:
+    """What a signal leaves a checkpointed command: the last checkpoint at ``path``, with
+    ``where(state)`` saying how far it got (``state`` as saved in its meta), and the command
+    ``resume`` that continues it. It reads the checkpoint's meta only, and never raises."""
+    if not path.exists():
+        return "no checkpoint written yet (interrupted before the first one); nothing to resume"
+    try:
+        place = where(read_meta(path)["state"])
+    except (ValueError, KeyError, TypeError):
+        return f"{path} could not be read back"
+    return f"last checkpoint {path} ({place}) kept; resume with: {resume}"

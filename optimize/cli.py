@@ -21,12 +21,11 @@ from __future__ import annotations
 import argparse
 import math
 import pathlib
-import shlex
 
 from jaxauv.controllers import FuzzyPIDController
 from jaxauv.fuzzy import DEFUZZ_METHODS
 from jaxauv.scenario import build_scenario
-from jaxauv_cli import CommandError, load_config_file, write_json
+from jaxauv_cli import CommandError, load_config_file, resume_command, write_json
 from optimize.targets import GROUPS, RULE_MODES
 
 FIGURES = ("loss", "membership", "surfaces", "mc_histogram")
@@ -152,25 +151,12 @@ def _check_horizons(args: argparse.Namespace, config: dict) -> None:
                 raise CommandError(str(err)) from None
 
 
-def _resume_command(args: argparse.Namespace) -> str:
-    argv = list(getattr(args, "argv", None) or ["tune", str(args.scenario), "--out", str(args.out)])
-    if "--resume" not in argv:
-        argv.append("--resume")
-    return shlex.join(["jaxauv", *argv])
-
-
 def _interrupted_message(args: argparse.Namespace, checkpoint_file: pathlib.Path) -> str:
     """What a signal leaves: the last checkpoint (and its step) and the command to resume."""
-    from optimize.checkpoint import read_meta
+    from optimize.checkpoint import interrupted_message
 
-    if not checkpoint_file.exists():
-        return "no checkpoint written yet (interrupted before the first one); nothing to resume"
-    try:
-        step = read_meta(checkpoint_file)["state"]["step"]
-    except ValueError:
-        return f"{checkpoint_file} could not be read back"
-    return (f"last checkpoint {checkpoint_file} (step {step}) kept; resume with: "
-            f"{_resume_command(args)}")
+    resume = resume_command(args, ["tune", str(args.scenario), "--out", str(args.out)])
+    return interrupted_message(checkpoint_file, lambda state: f"step {state['step']}", resume)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -335,8 +335,9 @@ def _digest(path: pathlib.Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def _assert_consistent(directory: pathlib.Path) -> dict | None:
-    """After recovery: the manifest names exactly the files there, with their digests."""
+def _assert_consistent(directory: pathlib.Path, in_place: frozenset = frozenset()) -> dict | None:
+    """After recovery: the manifest names exactly the files there, with their digests; with no
+    manifest, nothing but the files a run writes in place while it runs (``in_place``)."""
     outputs.recover(directory)
     manifest = outputs.read_manifest(directory)
     names = {p.name for p in directory.iterdir() if not p.is_dir()}
@@ -346,7 +347,7 @@ def _assert_consistent(directory: pathlib.Path) -> dict | None:
     assert not [n for n in names if n.rsplit("/")[-1].startswith(".")], names  # no staging,
     # no temporaries
     if manifest is None:
-        assert names <= {"manifest.json"}, names
+        assert names - in_place <= {"manifest.json"}, names
         return None
     assert names == set(manifest["files"]) | {"manifest.json"}
     for name, entry in manifest["files"].items():
@@ -790,7 +791,9 @@ def test_sigint_and_sigterm_end_calibrate_promptly_with_its_checkpoint_named(tmp
         assert took < EXIT_WITHIN_S, took
         if code == status and (out / "checkpoint.npz").exists():
             assert "kept; resume with: jaxauv calibrate" in err and "--resume" in err, err
-        assert _assert_consistent(out) is None  # no set committed by an interrupted run
+        # No set committed by an interrupted run; its checkpoint and log, written in place
+        # while it runs, may be there.
+        assert _assert_consistent(out, frozenset({"checkpoint.npz", "log.csv"})) is None
 
 
 def test_a_set_may_hold_files_in_one_folder(tmp_path):
