@@ -565,63 +565,96 @@ def calibrate(
     g, gd = spec.settings["global"], spec.settings["gradient"]
     q = spec.settings["quick"]
     n_candidates = q["candidates"] if quick else g["candidates"]
-    keep = q["keep"] if quick else g["keep"]
     steps = q["steps"] if quick else gd["steps"]
     units, is_seed = global_candidates(problem, n_candidates)
-    # Every robust evaluation runs this many candidates (padded), so it compiles once.
-    n_robust = robust_batch(problem, quick)
-    n_t, batch = len(problem.periods), g["batch"]
-    report = Progress() if progress is True else (progress or None)
+    n_t = len(problem.periods)
     optimizer = optax.adam(gd["learning_rate"])
-
-    state = {"screen": [[None] * len(units) for _ in range(n_t)],
-             "screen_runs": [[None] * len(units) for _ in range(n_t)], "robust": {}, "step": 0,
-             "z": None, "opt_state": None, "best_z": None, "best_total": math.inf,
-             "best_t": 0, "log": [], "elapsed": 0.0, "global_done": False, "checkpoints": 0}
     out_dir = pathlib.Path(out) if out is not None else None
-    path = out_dir / CHECKPOINT_FILE if out_dir is not None else None
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         outputs.remove_temporaries(out_dir, (CHECKPOINT_FILE, LOG_FILE))  # of a killed write
-    run_fingerprint = fingerprint(problem, quick)
-    d = problem.layout.size
-    template_opt = optimizer.init(jnp.zeros(d))
-    if resume and path is not None and path.exists():
+    run = _CalibrationRun(
+        problem, units, is_seed, optimizer, keep=q["keep"] if quick else g["keep"],
+        steps=steps, n_robust=robust_batch(problem, quick), out_dir=out_dir,
+        fingerprint=fingerprint(problem, quick), stop_after=stop_after,
+        report=Progress() if progress is True else (progress or None),
+    )
+    if resume and run.path is not None and run.path.exists():
+        run.restore(n_t, steps)
+    run.started = time.perf_counter() - run.state["elapsed"]
+    try:
+        run.screen()
+        if not run.state["global_done"]:
+            run.choose()
+        run.gradient()
+    except _Stop:
+        pass
+    return run.result()
+
+
+class _Stop(Exception):
+    """``stop_after`` checkpoints were written: end the run as if it had been killed."""
+
+
+class _CalibrationRun:
+    """The stages of one ``calibrate`` call over its ``state`` (what a checkpoint holds): the
+    global screen by the nominal fit, the choice by the total loss, the gradient stage."""
+
+    def __init__(self, problem: Problem, units, is_seed, optimizer, *, keep: int, steps: int,
+                 n_robust: int, out_dir, fingerprint: dict, stop_after, report) -> None:
+        self.problem, self.units, self.is_seed, self.optimizer = problem, units, is_seed, optimizer
+        self.keep, self.steps, self.stop_after = keep, steps, stop_after
+        self.say = report if report is not None else (lambda text, done=False: None)
+        # Every robust evaluation runs this many candidates (padded), so it compiles once.
+        self.n_robust = n_robust
+        self.out_dir, self.fingerprint, self.d = out_dir, fingerprint, problem.layout.size
+        self.path = out_dir / CHECKPOINT_FILE if out_dir is not None else None
+        self.template_opt = optimizer.init(jnp.zeros(self.d))
+        n_t = len(problem.periods)
+        self.state = {
+            "screen": [[None] * len(units) for _ in range(n_t)],
+            "screen_runs": [[None] * len(units) for _ in range(n_t)], "robust": {}, "step": 0,
+            "z": None, "opt_state": None, "best_z": None, "best_total": math.inf,
+            "best_t": 0, "log": [], "elapsed": 0.0, "global_done": False, "checkpoints": 0}
+        self.started = time.perf_counter()
+
+    def restore(self, n_t: int, steps: int) -> None:
+        """Continue from the checkpoint at ``self.path`` (of this same calibration)."""
+        path, d = self.path, self.d
         meta = ckpt.read_meta(path)  # a foreign run is named before its arrays are read
-        check_fingerprint(meta["fingerprint"], run_fingerprint, path, "calibration")
+        check_fingerprint(meta["fingerprint"], self.fingerprint, path, "calibration")
         trees, meta = ckpt.load(path, {"z": jnp.zeros(d), "best_z": jnp.zeros(d),
-                                       "opt_state": template_opt},
+                                       "opt_state": self.template_opt},
                                 finite=("z", "best_z", "opt_state"))
-        state = _checked_state(meta["state"], path, n_t, len(units), steps)
+        state = _checked_state(meta["state"], path, n_t, len(self.units), steps)
         state["z"], state["best_z"] = np.asarray(trees["z"]), np.asarray(trees["best_z"])
         state["opt_state"] = trees["opt_state"]
-    started = time.perf_counter() - state["elapsed"]
+        self.state = state
 
-    class Stop(Exception):
-        pass
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.started
 
-    def save() -> None:
-        if out_dir is None:
+    def save(self) -> None:
+        if self.out_dir is None:
             return
-        state["elapsed"] = time.perf_counter() - started
+        state, d = self.state, self.d
+        state["elapsed"] = self.elapsed()
         state["checkpoints"] += 1
         meta_state = {k: v for k, v in state.items() if k not in ("z", "best_z", "opt_state")}
         z = state["z"] if state["z"] is not None else np.zeros(d)
         best_z = state["best_z"] if state["best_z"] is not None else np.zeros(d)
-        opt_state = state["opt_state"] if state["opt_state"] is not None else template_opt
-        ckpt.save(path, {"z": jnp.asarray(z), "best_z": jnp.asarray(best_z),
-                         "opt_state": opt_state},
-                  {"fingerprint": run_fingerprint, "state": meta_state})
-        write_log(out_dir / LOG_FILE, state["log"], LOG_FIELDS)
-        if stop_after is not None and state["checkpoints"] >= stop_after:
-            raise Stop
+        opt_state = state["opt_state"] if state["opt_state"] is not None else self.template_opt
+        ckpt.save(self.path, {"z": jnp.asarray(z), "best_z": jnp.asarray(best_z),
+                              "opt_state": opt_state},
+                  {"fingerprint": self.fingerprint, "state": meta_state})
+        write_log(self.out_dir / LOG_FILE, state["log"], LOG_FIELDS)
+        if self.stop_after is not None and state["checkpoints"] >= self.stop_after:
+            raise _Stop
 
-    def say(text: str, done: bool = False) -> None:
-        if report is not None:
-            report(text, done)
-
-    try:
-        # Global stage, part 1: screen every candidate by the fit of its nominal runs.
+    def screen(self) -> None:
+        """Global stage, part 1: screen every candidate by the fit of its nominal runs."""
+        problem, state, units = self.problem, self.state, self.units
+        n_t, batch = len(problem.periods), problem.spec.settings["global"]["batch"]
         for t in range(n_t):
             for lo in range(0, len(units), batch):
                 if state["screen"][t][lo] is not None:
@@ -636,49 +669,55 @@ def calibrate(
                     ]
                 done = sum(x is not None for row in state["screen"] for x in row)
                 best = min(x for row in state["screen"] for x in row if x is not None)
-                say(f"calibrate global: T = {problem.periods[t]:g} s, {done}/{n_t * len(units)}"
-                    f" candidates, best fit L = {best:.4g}, "
-                    f"{time.perf_counter() - started:.0f} s")
+                self.say(f"calibrate global: T = {problem.periods[t]:g} s, "
+                         f"{done}/{n_t * len(units)} candidates, best fit L = {best:.4g}, "
+                         f"{self.elapsed():.0f} s")
                 state["log"].append({"stage": "screen", "step": done, "T": problem.periods[t],
-                                     "fit": best, "elapsed_s": time.perf_counter() - started})
-                save()
-        # Part 2: the best candidates (and every seed) by the total loss, Monte Carlo included.
-        if not state["global_done"]:
-            ranked = sorted(((x, t, i) for t in range(n_t) for i, x in
-                             enumerate(state["screen"][t])), key=lambda e: (e[0], e[1], e[2]))
-            chosen = [(t, i) for _, t, i in ranked[:keep]]
-            chosen += [(t, i) for t in range(n_t) for i in np.flatnonzero(is_seed)
-                       if (t, int(i)) not in chosen]
-            for t in range(n_t):
-                idx = sorted(int(i) for tt, i in chosen if tt == t)
-                idx = [i for i in idx if f"{t}:{i}" not in state["robust"]]
-                if not idx:
-                    continue
-                metrics = evaluate(problem, units[idx], t, pad=n_robust)
-                for i, terms in zip(idx, candidate_losses(problem, metrics, len(idx)),
-                                    strict=True):
-                    state["robust"][f"{t}:{i}"] = terms
-            t_best, i_best = min(((int(k.split(":")[0]), int(k.split(":")[1]))
-                                  for k in state["robust"]),
-                                 key=lambda ti: (state["robust"][f"{ti[0]}:{ti[1]}"]["total"],
-                                                 ti))
-            best_terms = state["robust"][f"{t_best}:{i_best}"]
-            say(f"calibrate global: best total {best_terms['total']:.4g} (fit L = "
-                f"{best_terms['fit']:.4g}) at T = {problem.periods[t_best]:g} s", done=True)
-            state["log"].append({"stage": "global", "step": 0, "T": problem.periods[t_best],
-                                 **{k: best_terms[k] for k in ("total", "fit", "numbers",
-                                                               "failure", "cvar")},
-                                 "elapsed_s": time.perf_counter() - started})
-            state["z"] = _logit(units[i_best])
-            state["best_z"] = state["z"].copy()
-            state["best_total"], state["best_t"] = best_terms["total"], t_best
-            state["best_terms"] = best_terms
-            state["opt_state"] = optimizer.init(jnp.asarray(state["z"]))
-            state["global_done"] = True
-            save()
-        # Gradient stage.
+                                     "fit": best, "elapsed_s": self.elapsed()})
+                self.save()
+
+    def choose(self) -> None:
+        """Part 2: the best candidates (and every seed) by the total loss, Monte Carlo
+        included; the best of them starts the gradient stage."""
+        problem, state, units = self.problem, self.state, self.units
+        n_t = len(problem.periods)
+        ranked = sorted(((x, t, i) for t in range(n_t) for i, x in
+                         enumerate(state["screen"][t])), key=lambda e: (e[0], e[1], e[2]))
+        chosen = [(t, i) for _, t, i in ranked[:self.keep]]
+        chosen += [(t, i) for t in range(n_t) for i in np.flatnonzero(self.is_seed)
+                   if (t, int(i)) not in chosen]
+        for t in range(n_t):
+            idx = sorted(int(i) for tt, i in chosen if tt == t)
+            idx = [i for i in idx if f"{t}:{i}" not in state["robust"]]
+            if not idx:
+                continue
+            metrics = evaluate(problem, units[idx], t, pad=self.n_robust)
+            for i, terms in zip(idx, candidate_losses(problem, metrics, len(idx)), strict=True):
+                state["robust"][f"{t}:{i}"] = terms
+        t_best, i_best = min(((int(k.split(":")[0]), int(k.split(":")[1]))
+                              for k in state["robust"]),
+                             key=lambda ti: (state["robust"][f"{ti[0]}:{ti[1]}"]["total"], ti))
+        best_terms = state["robust"][f"{t_best}:{i_best}"]
+        self.say(f"calibrate global: best total {best_terms['total']:.4g} (fit L = "
+                 f"{best_terms['fit']:.4g}) at T = {problem.periods[t_best]:g} s", done=True)
+        state["log"].append({"stage": "global", "step": 0, "T": problem.periods[t_best],
+                             **{k: best_terms[k] for k in ("total", "fit", "numbers",
+                                                           "failure", "cvar")},
+                             "elapsed_s": self.elapsed()})
+        state["z"] = _logit(units[i_best])
+        state["best_z"] = state["z"].copy()
+        state["best_total"], state["best_t"] = best_terms["total"], t_best
+        state["best_terms"] = best_terms
+        state["opt_state"] = self.optimizer.init(jnp.asarray(state["z"]))
+        state["global_done"] = True
+        self.save()
+
+    def gradient(self) -> None:
+        """Adam from the chosen candidate at its T; the best total loss kept."""
+        problem, state, steps = self.problem, self.state, self.steps
         t = state["best_t"]
-        update = jax.jit(optimizer.update)
+        checkpoint_every = problem.spec.settings["gradient"]["checkpoint_every"]
+        update = jax.jit(self.optimizer.update)
         while state["step"] < steps:
             terms, grad, dropped = loss_and_grad(problem, state["z"], t)
             if terms["total"] < state["best_total"]:
@@ -690,38 +729,35 @@ def calibrate(
             state["step"] += 1
             row = {"stage": "gradient", "step": state["step"], "T": problem.periods[t],
                    **{k: terms[k] for k in ("total", "fit", "numbers", "failure", "cvar")},
-                   "grad_norm": float(np.linalg.norm(grad)),
-                   "elapsed_s": time.perf_counter() - started}
+                   "grad_norm": float(np.linalg.norm(grad)), "elapsed_s": self.elapsed()}
             state["log"].append(row)
-            say(f"calibrate gradient: step {state['step']}/{steps}  total {terms['total']:.4g}"
-                f"  fit L {terms['fit']:.4g}  best {state['best_total']:.4g}"
-                + (f"  ({dropped} gradients dropped)" if dropped else "")
-                + f"  {row['elapsed_s']:.0f} s", done=state["step"] == steps)
-            if state["step"] % gd["checkpoint_every"] == 0 or state["step"] == steps:
-                save()
+            self.say(f"calibrate gradient: step {state['step']}/{steps}  total "
+                     f"{terms['total']:.4g}  fit L {terms['fit']:.4g}  best "
+                     f"{state['best_total']:.4g}"
+                     + (f"  ({dropped} gradients dropped)" if dropped else "")
+                     + f"  {row['elapsed_s']:.0f} s", done=state["step"] == steps)
+            if state["step"] % checkpoint_every == 0 or state["step"] == steps:
+                self.save()
         if steps:  # the last step's parameters have not been evaluated yet
             final_unit = np.asarray(jax.nn.sigmoid(jnp.asarray(state["z"])))[None]
-            final = candidate_losses(problem, evaluate(problem, final_unit, t, pad=n_robust),
-                                     1)[0]
+            final = candidate_losses(problem, evaluate(problem, final_unit, t,
+                                                       pad=self.n_robust), 1)[0]
             if final["total"] < state["best_total"]:
                 state["best_total"], state["best_z"] = final["total"], np.array(state["z"])
                 state["best_terms"] = final
-    except Stop:
-        pass
 
-    start_terms = state["robust"].get("0:0")
-    best_unit = (np.asarray(jax.nn.sigmoid(jnp.asarray(state["best_z"])))
-                 if state["best_z"] is not None else units[0])
-    candidates = [{"T": problem.periods[t], "fit": x, "unit": units[i].tolist(),
-                   "runs": state["screen_runs"][t][i]}
-                  for t in range(n_t) for i, x in enumerate(state["screen"][t]) if x is not None]
-    return CalibrationResult(problem, units[0], start_terms, best_unit,
-                             problem.periods[state["best_t"]], state.get("best_terms"),
-                             candidates, state["log"])
-
-
-# --------------------------------------------------------------------------------------------
-# Reporting a parameter set
+    def result(self) -> CalibrationResult:
+        problem, state, units = self.problem, self.state, self.units
+        start_terms = state["robust"].get("0:0")
+        best_unit = (np.asarray(jax.nn.sigmoid(jnp.asarray(state["best_z"])))
+                     if state["best_z"] is not None else units[0])
+        candidates = [{"T": problem.periods[t], "fit": x, "unit": units[i].tolist(),
+                       "runs": state["screen_runs"][t][i]}
+                      for t in range(len(problem.periods))
+                      for i, x in enumerate(state["screen"][t]) if x is not None]
+        return CalibrationResult(problem, units[0], start_terms, best_unit,
+                                 problem.periods[state["best_t"]], state.get("best_terms"),
+                                 candidates, state["log"])
 
 
 def run_table(problem: Problem, unit: np.ndarray, t: int = 0, pad: int | None = None) -> list:
