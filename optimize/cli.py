@@ -236,13 +236,11 @@ def run(args: argparse.Namespace) -> int:
         run_outputs.abort()  # a no-op after the commit
 
 
-def _tune_and_write(args, config, scenario, out, run_outputs, output_failure) -> int:
+def _run_tuner(args, scenario, montecarlo, seed, defuzz, out, output_failure):
+    """The ``TuneResult`` of the run the flags ask for (gradient or derivative-free)."""
     import optimize
     from jaxauv.uncertainty import spec_from_table
 
-    montecarlo = config.get("montecarlo")
-    seed = args.seed if args.seed is not None else int((montecarlo or {}).get("seed", 0))
-    defuzz = None if args.defuzz == "scenario" else args.defuzz
     try:
         objective = optimize.Objective(
             mse=args.mse, mae=args.mae, control_effort=args.effort, cvar_fraction=args.cvar,
@@ -255,13 +253,13 @@ def _tune_and_write(args, config, scenario, out, run_outputs, output_failure) ->
             defuzz=defuzz, rules=args.rules, out=out, resume=args.resume, progress=True,
         )
         if args.method == "gradient":
-            result = optimize.tune(
+            return optimize.tune(
                 scenario, args.targets, objective, optimize.default_optimizer(args.lr), seed,
                 steps=args.steps, batch_size=args.batch, checkpoint=not args.no_checkpoint,
                 segment=args.segment, **common,
             )
         else:
-            result = optimize.tune_derivative_free(
+            return optimize.tune_derivative_free(
                 scenario, args.targets, objective, seed, method=args.method,
                 generations=args.steps, population=args.population, batch_size=args.batch,
                 sigma=args.sigma, **common,
@@ -276,6 +274,15 @@ def _tune_and_write(args, config, scenario, out, run_outputs, output_failure) ->
         raise CommandError(message) from None
     except OSError as err:  # a checkpoint that could not be written (full disk)
         raise output_failure(err, out) from None
+
+
+def _tune_and_write(args, config, scenario, out, run_outputs, output_failure) -> int:
+    import optimize
+
+    montecarlo = config.get("montecarlo")
+    seed = args.seed if args.seed is not None else int((montecarlo or {}).get("seed", 0))
+    defuzz = None if args.defuzz == "scenario" else args.defuzz
+    result = _run_tuner(args, scenario, montecarlo, seed, defuzz, out, output_failure)
 
     base = result.setup.base
     tuned_defuzz = getattr(getattr(base.controller, "system", None), "defuzz", None)
