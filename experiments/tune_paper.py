@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import pathlib
 import time
 
@@ -49,11 +48,11 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
 
 import optimize  # noqa: E402
-import optimize.cli  # noqa: E402
 from jaxauv import plots as jaxauv_plots  # noqa: E402
 from jaxauv.scenario import paper_config, paper_scenario  # noqa: E402
 from jaxauv.scenario_file import validate  # noqa: E402
 from jaxauv.uncertainty import default_uncertainty  # noqa: E402
+from jaxauv_cli import write_json  # noqa: E402
 from optimize import plots  # noqa: E402
 from optimize.training import TEST_STREAM, prepare_scenario, stream_key  # noqa: E402
 
@@ -330,8 +329,7 @@ def main() -> None:
                   "command": "python experiments/tune_paper.py" + (" --quick" if args.quick
                                                                    else "")
                   + f" --methods {','.join(methods)}"}
-        (out / "sweep.json").write_text(
-            json.dumps(optimize.cli._json_safe(record), indent=2) + "\n", encoding="utf-8")
+        write_json(out, "sweep.json", record)  # undefined numbers as null
         (out / "sweep.md").write_text(sweep_table(sweep), encoding="utf-8")
         print(sweep_table(sweep))
     print(f"total {time.perf_counter() - started:.0f} s")
@@ -349,9 +347,7 @@ def run_study(examples, settings: dict, out: pathlib.Path, quick: bool) -> None:
         "total_seconds": time.perf_counter() - started, "rows": rows,
         "command": "python experiments/tune_paper.py" + (" --quick" if quick else ""),
     }
-    # JSON has no NaN: undefined numbers (no valid realisation) are written as null.
-    text = json.dumps(optimize.cli._json_safe(results), indent=2)
-    (out / "results.json").write_text(text + "\n", encoding="utf-8")
+    write_json(out, "results.json", results)  # undefined numbers (no valid run) as null
     (out / "table.md").write_text(markdown_table(rows), encoding="utf-8")
     print(markdown_table(rows))
 

@@ -22,11 +22,10 @@ import argparse
 import json
 import math
 import pathlib
-import shlex
 
 import numpy as np
 
-from jaxauv.cli import CommandError, prepare_output_dir
+from jaxauv_cli import CommandError, json_safe, resume_command, write_json
 
 
 def register(subparsers) -> None:
@@ -51,35 +50,24 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def _resume_command(args: argparse.Namespace) -> str:
-    argv = list(getattr(args, "argv", None)
-                or ["calibrate", str(args.calibration), "--out", str(args.out)])
-    if "--resume" not in argv:
-        argv.append("--resume")
-    return shlex.join(["jaxauv", *argv])
-
-
 def _interrupted_message(args: argparse.Namespace, checkpoint_file: pathlib.Path) -> str:
     """What a signal leaves: the last checkpoint (and its stage) and the command to resume."""
-    from optimize.checkpoint import read_meta
+    from optimize.checkpoint import interrupted_message
 
-    if not checkpoint_file.exists():
-        return "no checkpoint written yet (interrupted before the first one); nothing to resume"
-    try:
-        state = read_meta(checkpoint_file)["state"]
-        where = (f"gradient step {state['step']}" if state["global_done"]
-                 else f"global stage, {sum(x is not None for row in state['screen'] for x in row)}"
-                      " candidates screened")
-    except (ValueError, KeyError, TypeError):
-        return f"{checkpoint_file} could not be read back"
-    return (f"last checkpoint {checkpoint_file} ({where}) kept; resume with: "
-            f"{_resume_command(args)}")
+    def where(state: dict) -> str:
+        if state["global_done"]:
+            return f"gradient step {state['step']}"
+        screened = sum(x is not None for row in state["screen"] for x in row)
+        return f"global stage, {screened} candidates screened"
+
+    resume = resume_command(args, ["calibrate", str(args.calibration), "--out", str(args.out)])
+    return interrupted_message(checkpoint_file, where, resume)
 
 
 def run(args: argparse.Namespace) -> int:
     """``jaxauv calibrate``: calibrate, then write the results as one committed set."""
-    from jaxauv.cli import output_failure, start_outputs
-    from jaxauv.interrupts import exit_on_signal
+    from jaxauv_cli import output_failure, start_outputs
+    from jaxauv_cli.interrupts import exit_on_signal
     from optimize import calibrate as cal
     from optimize.calibration_file import load_calibration
 
@@ -89,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(str(err)) from None
     except ValueError as err:
         raise CommandError(" ".join(str(err).split("\n"))) from None
-    out = prepare_output_dir(args.out)
+    out = pathlib.Path(args.out)
     settings = {"calibration": str(args.calibration), "quick": bool(args.quick),
                 "resume": bool(args.resume), "no_plots": bool(args.no_plots)}
     run_outputs = start_outputs(out, "calibrate", settings)
@@ -126,18 +114,6 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _json_safe(x):
-    if isinstance(x, dict):
-        return {k: _json_safe(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json_safe(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _json_safe(x.tolist())
-    if isinstance(x, (float, np.floating)):
-        return float(x) if math.isfinite(x) else None
-    return x
-
-
 def write_results(out, result, args) -> dict:
     """calibrated.json, candidates.json and scenarios/<run>.toml into ``out`` (a
     ``jaxauv.outputs.RunOutputs``), each written atomically."""
@@ -158,11 +134,11 @@ def write_results(out, result, args) -> dict:
         "best": {"terms": result.best,
                  "runs": cal.run_table(problem, result.best_unit, t_best, pad)},
     }
-    out.write_text("calibrated.json", json.dumps(_json_safe(summary), indent=2) + "\n")
+    write_json(out, "calibrated.json", summary)
     screened = {"runs": [r.name for r in problem.spec.runs],
                 "parameters": [p.name for p in problem.layout.parameters],
                 "candidates": result.candidates}
-    out.write_text("candidates.json", json.dumps(_json_safe(screened)))
+    out.write_text("candidates.json", json.dumps(json_safe(screened)))  # compact
     periods = problem.spec.control_periods
     for r, run in enumerate(problem.spec.runs):
         leaves = problem.run_leaves(values, r)
@@ -177,15 +153,7 @@ def write_results(out, result, args) -> dict:
 
 def write_figures(out, result, summary: dict) -> list[pathlib.Path]:
     """fit.png and loss.png into ``out`` (a ``jaxauv.outputs.RunOutputs``)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    from jaxauv.plots import DPI
-
-    def figure(w, h):
-        fig = Figure(figsize=(w, h), layout="constrained")
-        FigureCanvasAgg(fig)
-        return fig
+    from jaxauv.plots import figure, save_into
 
     runs = [r["run"] for r in summary["best"]["runs"]]
     fig = figure(max(6.0, 0.9 * len(runs) + 2), 4.5)
@@ -207,7 +175,7 @@ def write_figures(out, result, summary: dict) -> list[pathlib.Path]:
     axes[0].set_title(f"Fit per run: fit L {summary['start']['terms']['fit']:.3g} → "
                       f"{summary['best']['terms']['fit']:.3g} (× = diverged)")
     axes[1].set_xticks(x, runs, rotation=30, ha="right", fontsize=8)
-    paths = [out.save_figure(fig, "fit.png", DPI)]
+    paths = [save_into(out, fig, "fit.png")]
 
     fig = figure(9.0, 3.8)
     left, right = fig.subplots(1, 2)
@@ -224,5 +192,5 @@ def write_figures(out, result, summary: dict) -> list[pathlib.Path]:
         right.legend(fontsize=8)
     right.set_xlabel("gradient step")
     right.set_title("Gradient stage")
-    paths.append(out.save_figure(fig, "loss.png", DPI))
+    paths.append(save_into(out, fig, "loss.png"))
     return paths

@@ -22,14 +22,11 @@ from __future__ import annotations
 import argparse
 import math
 import pathlib
-import shlex
 
-import numpy as np
-
-from jaxauv.cli import CommandError, load_config_file
 from jaxauv.controllers import FuzzyPIDController
 from jaxauv.fuzzy import DEFUZZ_METHODS
 from jaxauv.scenario import build_scenario
+from jaxauv_cli import CommandError, load_config_file, resume_command, write_json
 from optimize.derivative_free import BASELINES_HINT, EVOSAX_METHODS
 from optimize.derivative_free import METHODS as DF_METHODS
 from optimize.targets import GROUPS, RULE_MODES
@@ -207,32 +204,19 @@ def _check_horizons(args: argparse.Namespace, config: dict) -> None:
                 raise CommandError(str(err)) from None
 
 
-def _resume_command(args: argparse.Namespace) -> str:
-    argv = list(getattr(args, "argv", None) or ["tune", str(args.scenario), "--out", str(args.out)])
-    if "--resume" not in argv:
-        argv.append("--resume")
-    return shlex.join(["jaxauv", *argv])
-
-
 def _interrupted_message(args: argparse.Namespace, checkpoint_file: pathlib.Path) -> str:
     """What a signal leaves: the last checkpoint (and its step) and the command to resume."""
-    from optimize.checkpoint import read_meta
+    from optimize.checkpoint import interrupted_message
 
-    if not checkpoint_file.exists():
-        return "no checkpoint written yet (interrupted before the first one); nothing to resume"
-    try:
-        step = read_meta(checkpoint_file)["state"]["step"]
-    except ValueError:
-        return f"{checkpoint_file} could not be read back"
-    return (f"last checkpoint {checkpoint_file} (step {step}) kept; resume with: "
-            f"{_resume_command(args)}")
+    resume = resume_command(args, ["tune", str(args.scenario), "--out", str(args.out)])
+    return interrupted_message(checkpoint_file, lambda state: f"step {state['step']}", resume)
 
 
 def run(args: argparse.Namespace) -> int:
     """``jaxauv tune``: tune, then write tuned.toml, log.csv, summary.json and figures."""
     import optimize
-    from jaxauv.cli import output_failure, start_outputs
-    from jaxauv.interrupts import exit_on_signal
+    from jaxauv_cli import output_failure, start_outputs
+    from jaxauv_cli.interrupts import exit_on_signal
 
     _check_arguments(args)
     config = load_config_file(args.scenario)
@@ -240,7 +224,7 @@ def run(args: argparse.Namespace) -> int:
     scenario = build_scenario(config)
     out = pathlib.Path(args.out)
     settings = {k: v for k, v in vars(args).items() if k not in ("func", "argv")}
-    run_outputs = start_outputs(out, "tune", _json_safe(settings))
+    run_outputs = start_outputs(out, "tune", settings)
     checkpoint_file = out / optimize.training.CHECKPOINT_FILE
     try:
         if checkpoint_file.exists() and not args.resume:
@@ -252,13 +236,11 @@ def run(args: argparse.Namespace) -> int:
         run_outputs.abort()  # a no-op after the commit
 
 
-def _tune_and_write(args, config, scenario, out, run_outputs, output_failure) -> int:
+def _run_tuner(args, scenario, montecarlo, seed, defuzz, out, output_failure):
+    """The ``TuneResult`` of the run the flags ask for (gradient or derivative-free)."""
     import optimize
     from jaxauv.uncertainty import spec_from_table
 
-    montecarlo = config.get("montecarlo")
-    seed = args.seed if args.seed is not None else int((montecarlo or {}).get("seed", 0))
-    defuzz = None if args.defuzz == "scenario" else args.defuzz
     try:
         objective = optimize.Objective(
             mse=args.mse, mae=args.mae, control_effort=args.effort, cvar_fraction=args.cvar,
@@ -271,13 +253,13 @@ def _tune_and_write(args, config, scenario, out, run_outputs, output_failure) ->
             defuzz=defuzz, rules=args.rules, out=out, resume=args.resume, progress=True,
         )
         if args.method == "gradient":
-            result = optimize.tune(
+            return optimize.tune(
                 scenario, args.targets, objective, optimize.default_optimizer(args.lr), seed,
                 steps=args.steps, batch_size=args.batch, checkpoint=not args.no_checkpoint,
                 segment=args.segment, **common,
             )
         else:
-            result = optimize.tune_derivative_free(
+            return optimize.tune_derivative_free(
                 scenario, args.targets, objective, seed, method=args.method,
                 generations=args.steps, population=args.population, batch_size=args.batch,
                 sigma=args.sigma, **common,
@@ -292,6 +274,15 @@ def _tune_and_write(args, config, scenario, out, run_outputs, output_failure) ->
         raise CommandError(message) from None
     except OSError as err:  # a checkpoint that could not be written (full disk)
         raise output_failure(err, out) from None
+
+
+def _tune_and_write(args, config, scenario, out, run_outputs, output_failure) -> int:
+    import optimize
+
+    montecarlo = config.get("montecarlo")
+    seed = args.seed if args.seed is not None else int((montecarlo or {}).get("seed", 0))
+    defuzz = None if args.defuzz == "scenario" else args.defuzz
+    result = _run_tuner(args, scenario, montecarlo, seed, defuzz, out, output_failure)
 
     base = result.setup.base
     tuned_defuzz = getattr(getattr(base.controller, "system", None), "defuzz", None)
@@ -333,7 +324,7 @@ def _tune_and_write(args, config, scenario, out, run_outputs, output_failure) ->
     try:
         optimize.save_tuned(config, values, run_outputs.path("tuned.toml"),
                             defuzz=tuned_defuzz_written, header=header)
-        run_outputs.write_json("summary.json", _json_safe(summary))
+        write_json(run_outputs, "summary.json", summary)
         if not args.no_plots:
             write_figures(run_outputs, result)
         for name in (optimize.training.CHECKPOINT_FILE, optimize.training.LOG_FILE):
@@ -367,8 +358,7 @@ def _loss_text(row: dict) -> str:
 def write_figures(out, result) -> list[pathlib.Path]:
     """loss.png, mc_histogram.png and, for a fuzzy PID, membership.png and surfaces.png, into
     ``out``: a directory or a ``jaxauv.outputs.RunOutputs``; each file written atomically."""
-    from jaxauv import outputs
-    from jaxauv.plots import DPI
+    from jaxauv.plots import save_into
     from optimize import plots
 
     paths = []
@@ -386,19 +376,5 @@ def write_figures(out, result) -> list[pathlib.Path]:
         figures["surfaces"] = lambda: plots.control_surfaces(before, after)
     for name in FIGURES:
         if name in figures:
-            fig = figures[name]()
-            if isinstance(out, outputs.RunOutputs):
-                paths.append(out.save_figure(fig, f"{name}.png", DPI))
-            else:
-                paths.append(outputs.save_figure(fig, pathlib.Path(out) / f"{name}.png", DPI))
+            paths.append(save_into(out, figures[name](), f"{name}.png"))
     return paths
-
-
-def _json_safe(x):
-    if isinstance(x, dict):
-        return {k: _json_safe(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json_safe(v) for v in x]
-    if isinstance(x, (float, np.floating)):
-        return float(x) if math.isfinite(x) else None
-    return x

@@ -76,9 +76,7 @@ GAIN_FIGURES = {"u": (12, "surge"), "theta": (13, "pitch"), "psi": (14, "yaw")}
 def save(fig, out: outputs.RunOutputs | pathlib.Path, name: str) -> pathlib.Path:
     """Figure ``name`` as PNG, atomically: staged in the run ``out``, or into the folder
     ``out``."""
-    if isinstance(out, outputs.RunOutputs):
-        return out.save_figure(fig, name, FIGURE_DPI)
-    return outputs.save_figure(fig, pathlib.Path(out) / name, FIGURE_DPI)
+    return plots.save_into(out, fig, name, FIGURE_DPI)
 
 
 def _retitle(fig, title: str) -> None:

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from jaxauv import summarize as jaxauv_summary
-from jaxauv.cli import main
 from jaxauv.scenario import paper_config
 from jaxauv.scenario_file import load_scenario, save_scenario
+from jaxauv_cli import main
 from optimize import calibrate as cal
 from optimize.calibration_file import check_calibration, load_calibration, read_calibration
 

@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 from test_optimize import B, _config
 
+import jaxauv_cli as cli
 import optimize
-from jaxauv import cli
 from jaxauv.scenario import build_scenario
 from jaxauv.scenario_file import dump_config, load_scenario
 

@@ -25,7 +25,9 @@ import numpy as np
 import pytest
 from _private import _checked_chunk
 
-from jaxauv import cli, outputs
+import jaxauv_cli as cli
+import jaxauv_cli.simulate
+from jaxauv import outputs
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[1]
 # Long enough for a loaded CI machine, far below a hang.
@@ -118,7 +120,7 @@ def test_bad_scenario_is_one_line_exit_2(tmp_path, capsys, monkeypatch, extra, p
     def compile_and_run(scenario):
         raise AssertionError("a refused scenario reached the compiler")
 
-    monkeypatch.setattr(cli, "timed_simulate", compile_and_run)
+    monkeypatch.setattr(cli.simulate, "timed_simulate", compile_and_run)
     code, _, err = _run_main(["simulate", str(path), "--out", str(tmp_path / "o")], capsys)
     assert code == 2
     _assert_one_line(err, "simulate", *parts)
@@ -334,8 +336,9 @@ def _digest(path: pathlib.Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def _assert_consistent(directory: pathlib.Path) -> dict | None:
-    """After recovery: the manifest names exactly the files there, with their digests."""
+def _assert_consistent(directory: pathlib.Path, in_place: frozenset = frozenset()) -> dict | None:
+    """After recovery: the manifest names exactly the files there, with their digests; with no
+    manifest, nothing but the files a run writes in place while it runs (``in_place``)."""
     outputs.recover(directory)
     manifest = outputs.read_manifest(directory)
     names = {p.name for p in directory.iterdir() if not p.is_dir()}
@@ -345,7 +348,7 @@ def _assert_consistent(directory: pathlib.Path) -> dict | None:
     assert not [n for n in names if n.rsplit("/")[-1].startswith(".")], names  # no staging,
     # no temporaries
     if manifest is None:
-        assert names <= {"manifest.json"}, names
+        assert names - in_place <= {"manifest.json"}, names
         return None
     assert names == set(manifest["files"]) | {"manifest.json"}
     for name, entry in manifest["files"].items():
@@ -516,7 +519,7 @@ def _jaxauv(argv: list[str], file_size_limit: int | None = None) -> list[str]:
             "signal.signal(signal.SIGXFSZ, signal.SIG_IGN); resource.setrlimit("
             f"resource.RLIMIT_FSIZE, ({file_size_limit}, {file_size_limit})); "
         )
-    code += f"sys.argv = ['jaxauv', *{argv!r}]; runpy.run_module('jaxauv.cli', run_name='__main__')"
+    code += f"sys.argv = ['jaxauv', *{argv!r}]; runpy.run_module('jaxauv_cli', run_name='__main__')"
     return [sys.executable, "-c", code]
 
 
@@ -789,7 +792,9 @@ def test_sigint_and_sigterm_end_calibrate_promptly_with_its_checkpoint_named(tmp
         assert took < EXIT_WITHIN_S, took
         if code == status and (out / "checkpoint.npz").exists():
             assert "kept; resume with: jaxauv calibrate" in err and "--resume" in err, err
-        assert _assert_consistent(out) is None  # no set committed by an interrupted run
+        # No set committed by an interrupted run; its checkpoint and log, written in place
+        # while it runs, may be there.
+        assert _assert_consistent(out, frozenset({"checkpoint.npz", "log.csv"})) is None
 
 
 def test_a_set_may_hold_files_in_one_folder(tmp_path):

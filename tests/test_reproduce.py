@@ -1,6 +1,6 @@
 """``jaxauv reproduce``: the smoke run's outputs, and the committed full run's numbers.
 
-The quick run goes through ``jaxauv.cli.main`` in-process (as a user would call it, the command
+The quick run goes through ``jaxauv_cli.main`` in-process (as a user would call it, the command
 plugged in by the ``reproduction`` package's entry point) and is checked against the paper's
 printed Table 5, typed in here from the paper, not taken from ``reproduction.paper``. The
 committed ``experiments/results/tables.json`` is checked against a fresh computation of the
@@ -24,12 +24,14 @@ import sys
 import numpy as np
 import pytest
 
+import jaxauv_cli as cli
 import reproduction.cli
 import reproduction.figures
 import reproduction.report
 import reproduction.study
 import reproduction.tables
-from jaxauv import cli, outputs, plots
+from jaxauv import outputs, plots
+from jaxauv_cli import app
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[1]
 COMMITTED = REPO_ROOT / "experiments" / "results"
@@ -226,7 +228,7 @@ def test_fill_leaves_out_an_absent_block_with_its_blank_line():
 def test_the_command_is_plugged_in_and_the_core_never_imports_the_package():
     """``jaxauv reproduce`` comes from the ``jaxauv.commands`` entry point, as ``tune`` does;
     importing every module of ``jaxauv`` loads neither ``reproduction`` nor ``optimize``."""
-    assert not any("reproduce" in m for m in cli.BUILTIN_COMMAND_MODULES)
+    assert not any("reproduce" in m for m in app.BUILTIN_COMMAND_MODULES)
     args = cli.build_parser().parse_args(["reproduce", "--out", "somewhere", "--quick"])
     assert args.func is reproduction.cli.run_command
     assert (args.out, args.quick) == ("somewhere", True)
