@@ -243,6 +243,45 @@ def _check_truncate(truncate: int | None, n: int) -> None:
                          f"{n} samples")
 
 
+# A batch's recorded trajectories (``record=True``) may take at most this much memory.
+MAX_RECORDED_BYTES = 16 << 30
+
+
+def check_sizes(scenario: Scenario, record: bool = True, lanes: int | None = None) -> None:
+    """Refuse a loop too large to trace or hold: a horizon over ``MAX_SAMPLES`` samples, more
+    than ``MAX_SUBSTEPS`` RK4 substeps (unrolled in the compiled body), a fuzzy resolution over
+    ``MAX_FUZZY_RESOLUTION``, or recorded trajectories of ``lanes`` members over
+    ``MAX_RECORDED_BYTES``: the bounds a scenario file is read with, for a ``Scenario`` built
+    in Python. Called where the loop is traced, before anything is allocated.
+
+    Raises:
+        ValueError: naming the field, its value, the estimate and the bound.
+    """
+    from jaxauv import scenario_file as sf
+
+    n, substeps = scenario.n_samples, scenario.substeps
+    if n > sf.MAX_SAMPLES:
+        raise ValueError(
+            f"Scenario.n_samples is {n}, whose trajectory would take "
+            f"{sf.format_bytes(n * sf.TRAJECTORY_BYTES_PER_SAMPLE)} ("
+            f"{sf.TRAJECTORY_VALUES_PER_SAMPLE} float64 values a sample); expected at most "
+            f"{sf.MAX_SAMPLES} samples ({sf.format_bytes(sf.MAX_TRAJECTORY_BYTES)})")
+    if substeps > sf.MAX_SUBSTEPS:
+        raise ValueError(f"Scenario.substeps is {substeps}; expected at most {sf.MAX_SUBSTEPS} "
+                         "(the RK4 substeps are unrolled in the compiled loop)")
+    resolution = getattr(getattr(scenario.controller, "system", None), "resolution", None)
+    if isinstance(resolution, int) and resolution > sf.MAX_FUZZY_RESOLUTION:
+        raise ValueError(f"Scenario.controller.system.resolution is {resolution}; expected at "
+                         f"most {sf.MAX_FUZZY_RESOLUTION}")
+    recorded = n * (lanes or 1) * sf.TRAJECTORY_BYTES_PER_SAMPLE
+    if record and recorded > MAX_RECORDED_BYTES:
+        raise ValueError(
+            f"recording {lanes or 1} runs of {n} samples would take "
+            f"{sf.format_bytes(recorded)}; expected at most "
+            f"{sf.format_bytes(MAX_RECORDED_BYTES)} (record=False keeps the summaries only, "
+            "and jaxauv.montecarlo runs a large batch in chunks)")
+
+
 def _scan(scenario: Scenario, record: bool, checkpoint: bool, observer, held=None,
           lanes: int | None = None, truncate: int | None = None):
     """The one ``lax.scan`` over control samples behind ``rollout``, ``observe`` and the batch
@@ -254,6 +293,7 @@ def _scan(scenario: Scenario, record: bool, checkpoint: bool, observer, held=Non
     Returns ``(final carry, final observer state or None, per-sample records or None)``.
     """
     warn_if_float32()  # at trace time: the dtype of every run is fixed here
+    check_sizes(scenario, record, lanes)
     n = scenario.n_samples
     _check_truncate(truncate, n)
 

@@ -436,8 +436,8 @@ def _check_values(checks: _Checks, c: dict) -> dict:
         MIN_FUZZY_RESOLUTION,
         f"an integer >= {MIN_FUZZY_RESOLUTION} and <= {MAX_FUZZY_RESOLUTION} (each evaluation "
         f"samples the 3 outputs' sets of all 49 rules at that many points: "
-        f"{_bytes(3 * 49 * 8 * fz['resolution']) if _is_number(fz['resolution']) else ''} "
-        f"a realisation at this value, {_bytes(MAX_FUZZY_WORKING_BYTES)} at the limit)",
+        f"{format_bytes(3 * 49 * 8 * fz['resolution']) if _is_number(fz['resolution']) else ''} "
+        f"a realisation at this value, {format_bytes(MAX_FUZZY_WORKING_BYTES)} at the limit)",
         MAX_FUZZY_RESOLUTION,
     )
     if any(k in fz for k in FUZZY_PARAMETER_KEYS) and "sets" in out["fuzzy"]:
@@ -517,7 +517,7 @@ def _check_path_tangent(checks: _Checks, c: dict) -> None:
         )
 
 
-def _bytes(n: float) -> str:
+def format_bytes(n: float) -> str:
     """A byte count for a message: ``"2.0 GiB"``."""
     for unit, size in (("PiB", 2**50), ("TiB", 2**40), ("GiB", 2**30), ("MiB", 2**20)):
         if n >= size:
@@ -531,8 +531,8 @@ def samples_problem(key: str, duration: float, period: float) -> str:
     longest = float(f"{MAX_SAMPLES * period:.6g}")
     return (
         f"{key} is {duration!r} s, {n:.3g} samples of {period!r} s, whose trajectory would take "
-        f"{_bytes(n * TRAJECTORY_BYTES_PER_SAMPLE)} ({TRAJECTORY_VALUES_PER_SAMPLE} float64 "
-        f"values a sample); expected at most {_bytes(MAX_TRAJECTORY_BYTES)}: {key} <= "
+        f"{format_bytes(n * TRAJECTORY_BYTES_PER_SAMPLE)} ({TRAJECTORY_VALUES_PER_SAMPLE} float64 "
+        f"values a sample); expected at most {format_bytes(MAX_TRAJECTORY_BYTES)}: {key} <= "
         f"{longest!r} s at this control period"
     )
 
@@ -693,9 +693,9 @@ def _read_bounded(p: pathlib.Path, what: str = "scenario file") -> bytes:
         raise ValueError(
             f"{p}: is {_kind_of(before.st_mode)}; expected a {what} (a regular .toml file)"
         )
-    limit = f"expected a {what} of at most {_bytes(MAX_FILE_BYTES)}"
+    limit = f"expected a {what} of at most {format_bytes(MAX_FILE_BYTES)}"
     if before.st_size > MAX_FILE_BYTES:
-        raise ValueError(f"{p}: is {_bytes(before.st_size)}; {limit}")
+        raise ValueError(f"{p}: is {format_bytes(before.st_size)}; {limit}")
     # O_NONBLOCK: should the path have become a FIFO since stat, open must not wait for a writer.
     fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
     with os.fdopen(fd, "rb") as f:
@@ -703,7 +703,7 @@ def _read_bounded(p: pathlib.Path, what: str = "scenario file") -> bytes:
             raise ValueError(f"{p}: is not a regular file; expected a {what} (.toml)")
         data = f.read(MAX_FILE_BYTES + 1)
     if len(data) > MAX_FILE_BYTES:
-        raise ValueError(f"{p}: is over {_bytes(MAX_FILE_BYTES)}; {limit}")
+        raise ValueError(f"{p}: is over {format_bytes(MAX_FILE_BYTES)}; {limit}")
     return data
 
 

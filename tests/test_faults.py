@@ -15,6 +15,7 @@ import json
 import os
 import pathlib
 import random
+import re
 import signal
 import subprocess
 import sys
@@ -819,3 +820,35 @@ def test_a_set_may_hold_files_in_one_folder(tmp_path):
         for bad in ("a/b/c", "../a", ".hidden", "a/..", "", outputs.MANIFEST):
             with pytest.raises(ValueError, match="not a file name of a run"):
                 run.path(bad)
+
+
+def test_a_python_built_scenario_is_bounded_where_the_loop_is_traced():
+    """A ``Scenario`` built in Python (no file, so no reader's checks) with a 1e12-sample
+    horizon, a million substeps or a huge fuzzy resolution, and a batch whose recorded
+    trajectories would take 29 GiB: a ValueError naming the field and the bound, at once,
+    from every entry point, before anything is allocated."""
+    import dataclasses
+
+    import jaxauv
+
+    s = jaxauv.paper_scenario("ellipse", "fuzzy", duration=1.0)
+    system = dataclasses.replace(s.controller.system, resolution=10**8)
+    bad = [
+        (dataclasses.replace(s, n_samples=10**12), "Scenario.n_samples is 1000000000000"),
+        (dataclasses.replace(s, substeps=10**6), "Scenario.substeps is 1000000"),
+        (dataclasses.replace(s, controller=dataclasses.replace(s.controller, system=system)),
+         "Scenario.controller.system.resolution is 100000000"),
+    ]
+    entries = (jaxauv.simulate, jaxauv.summarize,
+               lambda x: jaxauv.simulate_batch(jaxauv.stack_scenarios([x, x])),
+               lambda x: jaxauv.simulate_batch(jaxauv.stack_scenarios([x, x]), record=False))
+    for scenario, expected in bad:
+        for entry in entries:
+            started = time.perf_counter()
+            with pytest.raises(ValueError, match=re.escape(expected)):
+                entry(scenario)
+            assert time.perf_counter() - started < 5.0  # refused, not compiled or run
+    long = jaxauv.stack_scenarios([dataclasses.replace(s, n_samples=9_000_000)] * 16)
+    with pytest.raises(ValueError, match=r"recording 16 runs of 9000000 samples would take "
+                                         r"29 GiB; expected at most 16 GiB"):
+        jaxauv.simulate_batch(long)
