@@ -1,6 +1,6 @@
 """The closed loop: guidance → controller → zero-order hold → RK4, one ``lax.scan``.
 
-SPEC §6: at sample k (t = kT) read the state, compute guidance, errors and the controller's
+At sample k (t = kT) read the state, compute guidance, errors and the controller's
 τ; hold τ over [t, t + T) and advance (X, s) with ``substeps`` classic RK4 steps, evaluating
 the disturbance at each stage's time and ṡ from guidance at each stage's state. Sample k
 records the state at t and the τ applied from t; a run records n = D/T samples.
@@ -58,7 +58,7 @@ class Status:
 
 @pytree_dataclass
 class Trajectory:
-    """A recorded run, n samples (SPEC §6).
+    """A recorded run, n samples (docs/model.md, 'Discretisation in time').
 
     ``t`` (n,) [s]; ``state`` (n, 10) = (x, y, z, θ, ψ, u, v, w, q, r); ``s`` (n,);
     ``error`` (n, 3) = (xe, ye, ze) [m]; ``tau`` (n, 3) = (τu [N], τq, τr [N m]);

@@ -1,4 +1,4 @@
-"""optimize: gradient-based tuning of the jaxauv fuzzy PID (issue 5).
+"""optimize: gradient-based tuning and calibration of the jaxauv fuzzy PID.
 
 Tunes what the paper tuned by hand — initial gains, fuzzy input/output scales, membership
 functions, rule consequents, guidance gains — by gradients through the whole closed loop,

@@ -38,11 +38,13 @@ from reproduction.study import (
 FIGURE_CAPTIONS = {
     "fig05_membership_7tmf.png": "Fig. 5: membership functions of e, ec and of the outputs, "
     "7-valued TMF",
-    "fig05_membership_7gmf.png": "Fig. 5 variant: membership functions, 7-valued GMF [choice]",
-    "fig05_membership_5tmf.png": "Fig. 5 variant: membership functions, 5-valued TMF [choice]",
+    "fig05_membership_7gmf.png": "Fig. 5 variant: membership functions, 7-valued GMF "
+    "(our choice of widths)",
+    "fig05_membership_5tmf.png": "Fig. 5 variant: membership functions, 5-valued TMF "
+    "(our choice of rules)",
     "fig06_surface_7tmf.png": "Fig. 6: fuzzy control surfaces Δkp, Δki, Δkd, 7-valued TMF",
-    "fig06_surface_7gmf.png": "Fig. 6: fuzzy control surfaces, 7-valued GMF [choice]",
-    "fig06_surface_5tmf.png": "Fig. 6: fuzzy control surfaces, 5-valued TMF [choice]",
+    "fig06_surface_7gmf.png": "Fig. 6: fuzzy control surfaces, 7-valued GMF (our choice of widths)",
+    "fig06_surface_5tmf.png": "Fig. 6: fuzzy control surfaces, 5-valued TMF (our choice of rules)",
     "fig07_tanh_path3d.png": "Fig. 7: 3D tanh path following",
     "fig08_tanh_pathxy.png": "Fig. 8: 3D tanh path following, x-y projection",
     "fig09_tanh_errors.png": "Fig. 9: tanh path following errors",

@@ -32,7 +32,7 @@ def firing_strengths(system: FuzzySystem, e: jax.Array, ec: jax.Array) -> jax.Ar
     Args:
         system: the fuzzy system.
         e, ec: broadcastable arrays of the error and its change (clipped to their universes
-            before fuzzification [choice]).
+            before fuzzification, a chosen setting).
 
     Returns:
         (..., n, n) activations, indexed [e-set, ec-set].

@@ -10,11 +10,12 @@ from jaxauv.fuzzy._rules import as_rule_support, paper_rule_indices
 from jaxauv.fuzzy._sets import crossing_widths, even_centres
 from jaxauv.fuzzy._system import FAMILIES, FuzzySystem, check_choice
 
-# The paper does not print its universes; these reproduce its Table 5 [reconstructed].
+# The paper does not print its universes; these reproduce its Table 5 (reconstructed;
+# docs/model.md, 'Fuzzy gain scheduler').
 PAPER_INPUT_UNIVERSE = ((-0.3, 0.3), (-1.5, 1.5))
-"""The paper's input universes, (lo, hi) for e and for ec [reconstructed]."""
+"""The paper's input universes, (lo, hi) for e and for ec (reconstructed)."""
 PAPER_OUTPUT_UNIVERSE = ((0.0, 3.0), (-0.005, 0.005), (-1.0, 4.0))
-"""The paper's output universes, (lo, hi) for dkp, dki and dkd [reconstructed]."""
+"""The paper's output universes, (lo, hi) for dkp, dki and dkd (reconstructed)."""
 
 
 def paper_system(
@@ -26,17 +27,17 @@ def paper_system(
 ) -> FuzzySystem:
     """The paper's fuzzy gain scheduler (its §3.3, Tables 2–5).
 
-    Universes [reconstructed]: e [-0.3, 0.3], ec [-1.5, 1.5], dkp [0, 3],
+    Universes (reconstructed): e [-0.3, 0.3], ec [-1.5, 1.5], dkp [0, 3],
     dki [-0.005, 0.005], dkd [-1, 4] (``PAPER_INPUT_UNIVERSE``, ``PAPER_OUTPUT_UNIVERSE``).
     ``n_sets`` centres evenly spaced from each universe's lower to its upper end; one-hot rules
     from the paper's rule tables (rows e, columns ec).
 
     Args:
         family: ``"triangular"`` (the paper's TMF) or ``"gaussian"`` (its "7-valued GMF";
-            the widths are unprinted, so [choice] sigma = spacing / (2 sqrt(2 ln 2)):
+            the widths are unprinted, so, a chosen setting, sigma = spacing / (2 sqrt(2 ln 2)):
             neighbouring sets cross at grade 0.5, as the triangles do).
         n_sets: 7 (NB, NM, NS, ZE, PS, PM, PB) or 5 (NB, NS, ZE, PS, PB; the "5-valued TMF",
-            whose table is unprinted: [choice] see :func:`paper_rule_indices`).
+            whose table is unprinted, a chosen one: see :func:`paper_rule_indices`).
         tnorm, defuzz, resolution: as in :class:`FuzzySystem`.
 
     The Gaussian and 5-set variants cannot reproduce the paper's Table 5 columns, since
