@@ -31,6 +31,10 @@ import jaxauv_cli.simulate
 from jaxauv import outputs
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[1]
+# The tests that run the command in a child process and kill, signal or starve it: seconds
+# each, and about the operating system rather than the dependencies' versions, so the
+# oldest-versions CI pass leaves them to the first pass (marked slow).
+SUBPROCESS = pytest.mark.slow
 # Long enough for a loaded CI machine, far below a hang.
 EXIT_WITHIN_S = 5.0
 
@@ -470,6 +474,7 @@ _WRITER = textwrap.dedent(
 )
 
 
+@SUBPROCESS
 def test_kill_9_at_random_moments_of_writes_never_tears_or_mixes(tmp_path):
     """SIGKILL a process that commits one run after another, at random moments: after each
     kill, the directory (recovered) holds one complete run, the one its manifest names."""
@@ -524,6 +529,7 @@ def _jaxauv(argv: list[str], file_size_limit: int | None = None) -> list[str]:
     return [sys.executable, "-c", code]
 
 
+@SUBPROCESS
 def test_a_write_that_fails_midway_keeps_the_earlier_run(tmp_path):
     """simulate whose figures cannot be written (RLIMIT_FSIZE: a write past 20 kB fails, as on
     a full disk): one line, exit 1, the earlier run's files untouched, nothing left over."""
@@ -551,6 +557,7 @@ def _small_filesystem(path: pathlib.Path, size: str):
         subprocess.run(["umount", str(path)], check=False)
 
 
+@SUBPROCESS
 def test_a_full_disk_keeps_the_earlier_run(tmp_path):
     """A real full filesystem (a 512 kB tmpfs; needs root, as in CI): ENOSPC in one line."""
     if os.geteuid() != 0:
@@ -587,6 +594,7 @@ def _interrupt(argv, sig, delay: float, env=None) -> tuple[int, str, float]:
     return proc.returncode, err, time.perf_counter() - sent
 
 
+@SUBPROCESS
 def test_sigint_and_sigterm_end_tune_promptly_with_its_checkpoint_named(tmp_path):
     """At a random moment (import, compile, the first steps): 130 / 143 within seconds, no
     traceback or segfault, and a checkpoint, if one was written, that resumes."""
@@ -609,6 +617,7 @@ def test_sigint_and_sigterm_end_tune_promptly_with_its_checkpoint_named(tmp_path
             assert read_meta(out / "checkpoint.npz")["state"]["step"] >= 0
 
 
+@SUBPROCESS
 def test_sigint_ends_montecarlo_promptly_and_keeps_the_earlier_run(tmp_path):
     scenario = tmp_path / "s.toml"
     # 4096 runs of 8000 samples: far more work than the 3-8 s before the signal on any machine
@@ -777,6 +786,7 @@ def test_calibrate_refuses_a_corrupt_checkpoint_naming_it(tmp_path, capsys, kind
     _assert_one_line(err, "calibrate", str(checkpoint), expected)
 
 
+@SUBPROCESS
 def test_sigint_and_sigterm_end_calibrate_promptly_with_its_checkpoint_named(tmp_path):
     """At a random moment: 130 / 143 within seconds, no traceback, and the checkpoint (if one
     was written) named with the command that resumes it."""
