@@ -412,15 +412,7 @@ def mse_histogram_figure(results: Mapping[str, MonteCarloResult], bins: int = 40
             r = results[label]
             ax.hist(v, bins=edges, alpha=0.5, label=f"{label} ({_failure_note(r)})")
     else:
-        ax.text(
-            0.5,
-            0.5,
-            "no successful realisation",
-            ha="center",
-            va="center",
-            transform=ax.transAxes,
-            color="0.3",
-        )
+        axes_note(ax, "no successful realisation")
     ax.set_xlabel("MSE [m²]")
     ax.set_ylabel("realisations")
     ax.grid(True, lw=0.4, alpha=0.5)
@@ -428,6 +420,11 @@ def mse_histogram_figure(results: Mapping[str, MonteCarloResult], bins: int = 40
         ax.legend(fontsize="small")
     ax.set_title("MSE over the successful realisations")
     return fig
+
+
+def axes_note(ax, text: str) -> None:
+    """Write ``text`` in grey at the centre of ``ax``: what an empty panel stands for."""
+    ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes, color="0.3")
 
 
 def failure_count_figure(results: Mapping[str, MonteCarloResult]):
@@ -485,15 +482,7 @@ def failure_rate_figure(results: Mapping[str, MonteCarloResult], bins: int = 10)
             )
         drawn = True
     if not drawn:
-        ax.text(
-            0.5,
-            0.5,
-            "the paper disturbance's amplitude was not randomised",
-            ha="center",
-            va="center",
-            transform=ax.transAxes,
-            color="0.3",
-        )
+        axes_note(ax, "the paper disturbance's amplitude was not randomised")
     ax.set_xlabel("disturbance peak factor scale·(1 + |a|) [-]")
     ax.set_ylabel("failure rate [-]")
     ax.set_ylim(-0.05, 1.05)

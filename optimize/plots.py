@@ -15,7 +15,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from jaxauv import fuzzy
-from jaxauv.plots import figure
+from jaxauv.plots import axes_note, figure
 
 INPUT_NAMES = ("e", "ec")
 OUTPUT_NAMES = ("Δk_p", "Δk_i", "Δk_d")
@@ -127,8 +127,7 @@ def mse_histograms(results: Mapping[str, Mapping[str, np.ndarray]], bins: int = 
         ax.set_xscale("log")
         ax.legend(fontsize="small")
     else:
-        ax.text(0.5, 0.5, "no valid realisation", ha="center", va="center",
-                transform=ax.transAxes, color="0.3")
+        axes_note(ax, "no valid realisation")
     ax.set_xlabel("MSE [m²]")
     ax.set_ylabel("realisations")
     ax.grid(True, lw=0.4, alpha=0.5)
