@@ -90,14 +90,6 @@ class CustomPath:
         return jnp.stack(xyz).reshape((3,) + jnp.shape(s))
 
 
-PATH_KINDS = {
-    "tanh": TanhPath,
-    "ellipse": EllipsePath,
-    "line": LinePath,
-    "helix": HelixPath,
-}
-
-
 def point_and_tangent(path, s: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Position p_p(s) (3,) and derivative p'(s) = dp_p/ds (3,), the latter by ``jax.jvp``."""
     s = jnp.asarray(s, dtype=jnp.result_type(float))

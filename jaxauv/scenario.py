@@ -17,25 +17,14 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
+from jaxauv import config as schema
 from jaxauv import disturbance as dist
-from jaxauv import fuzzy
 from jaxauv._pytree import pytree_dataclass, static_field
-from jaxauv.controllers import (
-    BacksteppingController,
-    FuzzyPIDController,
-    PIDController,
-    PIDGains,
-)
+from jaxauv.config import DEFAULT_THETA_LIMIT as DEFAULT_THETA_LIMIT  # noqa: F401 (re-exported)
 from jaxauv.guidance import GuidanceParams
 from jaxauv.interfaces import Controller, Disturbance, Path
-from jaxauv.params import PlantParams, model_params, nominal
-from jaxauv.paths import PATH_KINDS
-
-# |θ| [rad] at which a run counts as diverged (``Scenario.theta_limit``, the file's
-# ``theta_limit``): ψ̇ = r/cos θ is singular at π/2, and cos θ = 0.07 at 1.5 rad.
-DEFAULT_THETA_LIMIT = 1.5
+from jaxauv.params import PlantParams
 
 
 @pytree_dataclass
@@ -67,51 +56,9 @@ class Scenario:
 
 
 # The reference defaults (docs/model.md, 'The paper's two examples and the reference defaults';
-# docs/scenario-file.md). Path-kind parameters have per-kind defaults below.
-DEFAULTS: dict[str, Any] = {
-    "name": "scenario",
-    "description": "",  # one line, listed by `jaxauv scenarios`; does not change the run
-    "duration": 450.0,
-    "control_period": 0.05,
-    "substeps": 1,
-    "theta_limit": DEFAULT_THETA_LIMIT,
-    "path": {"kind": "tanh"},
-    "initial": {
-        "position": [-8.0, 2.0, 4.0],
-        "attitude": [0.0, math.pi / 16],
-        "velocity": [1.5, 0.0, 0.0, 0.0, 0.0],
-        "s": 0.0,
-    },
-    "guidance": {"speed": 2.0, "kx": 1.0, "ky": 1.0, "kz": 1.0, "delta_y": 10.0, "delta_z": 10.0},
-    "controller": {
-        "kind": "fuzzy_pid",
-        "model": "case1",
-        # Initial gains and backstepping gains: calibrated to the paper's printed numbers
-        # (experiments/calibration/paper.toml; kp0 and ki0 refitted by paper_robust.toml with
-        # a larger Monte Carlo term); the gains chosen before the calibration are
-        # PREVIOUS_CONTROLLER.
-        "kp0": [0.7438, 1.288, 3.805],
-        "ki0": [0.004348, 0.004062, 0.0004879],
-        "kd0": [0.1584, 4.644, 2.038],
-        "input_scale": [[1.0, 1.0], [1.0, 1.0], [1.0, 1.0]],
-        "output_scale": [[0.05, 0.05, 0.05], [1.0, 1.0, 1.0], [1.0, 1.0, 1.0]],
-        "backstepping": {
-            "c_theta": 0.6204, "c_psi": 0.855, "k": [2327.0, 2126.0, 1856.0, 9543.0, 1696.0]
-        },
-    },
-    "fuzzy": {
-        "family": "triangular", "sets": 7, "tnorm": "min", "defuzz": "centroid", "resolution": 101
-    },
-    "plant": {"params": "nominal"},
-    "disturbance": {
-        "kind": "paper",
-        "coefficients": list(dist.EXAMPLE1_COEFFICIENTS),
-        "window": list(dist.EXAMPLE1_WINDOW),
-        "amplitude": 0.1,
-        "omega": 0.2,
-        "phase": 0.0,
-    },
-}
+# docs/scenario-file.md), derived from the schema (``jaxauv.config``), where each key is declared
+# once. Path-kind parameters have per-kind defaults (``PATH_DEFAULTS``).
+DEFAULTS: dict[str, Any] = schema.scenario_defaults()
 
 # The controller settings chosen where the paper prints none: the reference defaults
 # before the calibration of experiments/calibration/paper.toml. Named and kept so that earlier
@@ -124,21 +71,15 @@ PREVIOUS_CONTROLLER: dict[str, Any] = {
 }
 DEFAULT_SETS = ("calibrated", "previous")
 
-PATH_DEFAULTS: dict[str, dict[str, Any]] = {
-    "tanh": {"amplitude": 50.0, "rate": 0.02, "offset": 2.0, "depth": 0.0},
-    "ellipse": {"radius": 60.0, "rate": 0.2618, "depth_amplitude": 1.0, "depth": 5.0},
-    "line": {"start": [0.0, 0.0, 0.0], "direction": [1.0, 0.0, 0.0]},
-    "helix": {"radius": 30.0, "rate": 0.05, "climb": 0.1, "depth": 0.0},
-}
-
-CONTROLLER_KINDS = ("pid", "fuzzy_pid", "backstepping")
+# The kinds a scenario file can name, each registered once in ``jaxauv.config`` with its keys
+# and its builder.
+PATH_DEFAULTS: dict[str, dict[str, Any]] = schema.path_defaults()
+CONTROLLER_KINDS = tuple(schema.CONTROLLER_KINDS)
+DISTURBANCE_KINDS = tuple(schema.DISTURBANCE_KINDS)
 # Optional [fuzzy] keys: membership parameters and rule weights that replace the paper's
 # (its §3.3), e.g. as written by ``jaxauv tune``. Absent keys keep the paper's values, so they
 # have no entry in DEFAULTS. Shapes are those of the ``FuzzySystem`` fields of the same name.
-FUZZY_PARAMETER_KEYS = (
-    "input_centres", "input_widths", "output_centres", "output_widths", "rules",
-)
-DISTURBANCE_KINDS = ("none", "paper")
+FUZZY_PARAMETER_KEYS = schema.FUZZY_PARAMETER_KEYS
 
 
 def merge_defaults(config: dict) -> dict:
@@ -161,97 +102,38 @@ def merge_defaults(config: dict) -> dict:
     return full
 
 
-def _array(x) -> jax.Array:
-    return jnp.asarray(np.asarray(x, dtype=float))
-
-
-def _params(spec: str | dict) -> PlantParams:
-    if isinstance(spec, str):
-        return model_params(spec)
-    values = {k: spec.get(k, v) for k, v in nominal().as_dict().items()}
-    return PlantParams.from_dict(values)
-
-
-def _rule_support(rules: np.ndarray) -> tuple | None:
-    """The (3, n, n) consequent table of one-hot ``rules`` as nested tuples, else ``None``."""
-    if not np.all((rules == 0) | (rules == 1)) or not np.all(rules.sum(axis=-1) == 1):
-        return None
-    return tuple(tuple(tuple(int(k) for k in row) for row in out) for out in rules.argmax(-1))
+def _kind(registry: dict, table: str, kind: str) -> schema.Kind:
+    if kind not in registry:
+        raise ValueError(f"{table}.kind is {kind!r}; expected one of {tuple(registry)}")
+    return registry[kind]
 
 
 def build_scenario(config: dict) -> Scenario:
     """A ``Scenario`` from a configuration laid out like a scenario file (docs/scenario-file.md).
 
     Missing fields take the reference defaults (``DEFAULTS``). The configuration is assumed valid:
-    ``jaxauv.load_scenario`` / ``jaxauv.scenario_file.validate`` check it first.
+    ``jaxauv.load_scenario`` / ``jaxauv.scenario_file.validate`` check it first. The path,
+    controller and disturbance are built by their kinds' builders (``jaxauv.config``).
     """
     c = merge_defaults(config)
     T = float(c["control_period"])
-    n_samples = int(round(float(c["duration"]) / T))
-
-    path_cfg = dict(c["path"])
-    kind = path_cfg.pop("kind")
-    path = PATH_KINDS[kind](**{k: _array(v) for k, v in path_cfg.items()})
-
+    path_table = dict(c["path"])
+    path = _kind(schema.PATH_KINDS, "path", path_table.pop("kind")).build(path_table)
+    controller = _kind(schema.CONTROLLER_KINDS, "controller", c["controller"]["kind"]).build(c)
+    disturbance = _kind(schema.DISTURBANCE_KINDS, "disturbance", c["disturbance"]["kind"]).build(
+        c["disturbance"]
+    )
     init = c["initial"]
-    initial_state = _array([*init["position"], *init["attitude"], *init["velocity"]])
-
-    ctrl = c["controller"]
-    model = _params(ctrl["model"])
-    gains = PIDGains(_array(ctrl["kp0"]), _array(ctrl["ki0"]), _array(ctrl["kd0"]))
-    if ctrl["kind"] == "pid":
-        controller = PIDController(gains, model)
-    elif ctrl["kind"] == "fuzzy_pid":
-        fz = c["fuzzy"]
-        system = fuzzy.paper_system(
-            family=fz["family"],
-            n_sets=int(fz["sets"]),
-            tnorm=fz["tnorm"],
-            defuzz=fz["defuzz"],
-            resolution=int(fz["resolution"]),
-        )
-        given = {k: _array(fz[k]) for k in FUZZY_PARAMETER_KEYS if k in fz}
-        if "rules" in given:
-            # The paper's static rule_support would ignore weights off its table: keep it only
-            # for a one-hot table (as its own support), go dense for soft rules.
-            given["rule_support"] = _rule_support(np.asarray(fz["rules"], dtype=float))
-        if given:
-            system = dataclasses.replace(system, **given)
-        controller = FuzzyPIDController(
-            gains, model, system, _array(ctrl["input_scale"]), _array(ctrl["output_scale"])
-        )
-    elif ctrl["kind"] == "backstepping":
-        bs = ctrl["backstepping"]
-        controller = BacksteppingController(
-            model, _array(bs["c_theta"]), _array(bs["c_psi"]), _array(bs["k"])
-        )
-    else:
-        raise ValueError(f"controller.kind is {ctrl['kind']!r}; expected one of {CONTROLLER_KINDS}")
-
-    d = c["disturbance"]
-    if d["kind"] == "none":
-        disturbance = dist.NoDisturbance()
-    elif d["kind"] == "paper":
-        disturbance = dist.PaperDisturbance(
-            _array(d["coefficients"]),
-            _array(d["window"]),
-            _array(d["amplitude"]),
-            _array(d["omega"]),
-            _array(d["phase"]),
-        )
-    else:
-        raise ValueError(f"disturbance.kind is {d['kind']!r}; expected one of {DISTURBANCE_KINDS}")
-
     return Scenario(
         path=path,
-        guidance=GuidanceParams(**{k: _array(v) for k, v in c["guidance"].items()}),
+        guidance=GuidanceParams(**{k: schema.array(v) for k, v in c["guidance"].items()}),
         controller=controller,
-        plant=_params(c["plant"]["params"]),
+        plant=schema.plant_parameters(c["plant"]["params"]),
         disturbance=disturbance,
-        initial_state=initial_state,
-        initial_s=_array(init["s"]),
-        control_period=_array(T),
-        n_samples=n_samples,
+        initial_state=schema.array([*init["position"], *init["attitude"], *init["velocity"]]),
+        initial_s=schema.array(init["s"]),
+        control_period=schema.array(T),
+        n_samples=int(round(float(c["duration"]) / T)),
         substeps=int(c["substeps"]),
         name=str(c["name"]),
         theta_limit=float(c["theta_limit"]),

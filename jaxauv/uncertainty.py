@@ -26,18 +26,16 @@ Ranges are ``(lo, hi)`` pairs, uniform draws. The specs are PyTrees with traced 
 compiled Monte Carlo program serves any range; their choices (per parameter or global,
 uniform or normal) are static.
 
-``validate_montecarlo`` checks a scenario file's ``[montecarlo]`` table and
-``spec_from_table`` builds the spec it describes.
+``validate_montecarlo`` checks a scenario file's ``[montecarlo]`` table (its keys are declared
+with the scenario file's, in ``jaxauv.config``) and ``spec_from_table`` builds the spec it
+describes.
 """
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import functools
-import math
 import numbers
-from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -45,18 +43,25 @@ import numpy as np
 
 from jaxauv import disturbance as dist
 from jaxauv._pytree import pytree_dataclass, static_field
-from jaxauv.params import PARAM_NAMES
-from jaxauv.scenario import DEFAULTS as SCENARIO_DEFAULTS
-from jaxauv.scenario import Scenario
-from jaxauv.scenario_file import _is_number, _show  # scenario_file imports this module lazily
 
-STATE_LABELS = ("x", "y", "z", "theta", "psi", "u", "v", "w", "q", "r")
-AXIS_LABELS = ("u", "v", "w", "q", "r")
-DISTRIBUTIONS = ("uniform", "normal")
+# The [montecarlo] table of a scenario file: its keys, defaults and check are declared with the
+# scenario file's (``jaxauv.config``).
+from jaxauv.config import AXIS_LABELS as AXIS_LABELS
+from jaxauv.config import DEFAULT_N as DEFAULT_N
+from jaxauv.config import DEFAULT_SEED as DEFAULT_SEED
+from jaxauv.config import DEFAULT_SETTLE_THRESHOLD as DEFAULT_SETTLE_THRESHOLD
+from jaxauv.config import DEFAULT_TABLE as DEFAULT_TABLE
+from jaxauv.config import DISTRIBUTIONS as DISTRIBUTIONS
+from jaxauv.config import DISTURBANCE_FIELDS, MODEL_TABLES
+from jaxauv.config import MAX_N as MAX_N
+from jaxauv.config import MAX_SEED as MAX_SEED
+from jaxauv.config import STATE_LABELS as STATE_LABELS
+from jaxauv.config import validate_montecarlo as validate_montecarlo
+from jaxauv.params import PARAM_NAMES
+from jaxauv.scenario import Scenario
 
 # fold_in tags: the streams drawn from a realisation's key.
 _TAG_UNIFORM, _TAG_CURRENT, _TAG_NORMAL_INITIAL = 1, 2, 3
-_DISTURBANCE_FIELDS = ("amplitude", "omega", "phase", "onset", "duration", "scale")
 # Layout of the block of uniform numbers in [0, 1) of one realisation.
 _UNIFORM_SLICES = {
     "disturbance": slice(0, 6),
@@ -105,7 +110,7 @@ class PaperDisturbanceUncertainty:
             "scale": 1.0,
         }
         out = {}
-        for i, name in enumerate(_DISTURBANCE_FIELDS):
+        for i, name in enumerate(DISTURBANCE_FIELDS):
             bounds = getattr(self, name)
             if bounds is not None:
                 value = _scaled(unit[i], bounds)
@@ -323,260 +328,7 @@ def _sample(base, spec, key_data, start, n):
 
 
 # --------------------------------------------------------------------------------------------
-# Defaults and the [montecarlo] table of a scenario file
-
-DEFAULT_N = 1024
-DEFAULT_SEED = 0
-DEFAULT_SETTLE_THRESHOLD = 1.0  # m: the settling band on ‖ε‖
-
-# Used when a scenario file has no [montecarlo] table (and for keys a table leaves out of a
-# model it names). The disturbance part applies only when the scenario has a paper
-# disturbance.
-DEFAULT_TABLE: dict[str, Any] = {
-    "n": DEFAULT_N,
-    "seed": DEFAULT_SEED,
-    "settle_threshold": DEFAULT_SETTLE_THRESHOLD,
-    "disturbance": {"amplitude": [0.0, 0.3], "phase": [0.0, 2 * math.pi], "scale": [0.5, 1.5]},
-    "model_error": {"range": [0.9, 1.1], "per_parameter": True},
-    "initial": {
-        "spread": [1.0, 1.0, 0.5, 0.0, 0.05, 0.1, 0.0, 0.0, 0.0, 0.0],
-        "distribution": "uniform",
-    },
-}
-
-# A seed is 32 bits: jax.random.key keeps only the low 32 bits without x64, so larger seeds
-# would alias.
-MAX_SEED = 2**32 - 1
-# Realisations of one study: each keeps its metrics, draws and a downsampled ||e|| on the host.
-MAX_N = 10_000_000
-
-_TOP_KEYS = {
-    "n": f"a positive integer <= {MAX_N:,} (realisations)",
-    "seed": f"an integer in 0 ... {MAX_SEED} (32 bits)",
-    "chunk_size": "a positive integer (realisations per compiled batch)",
-    "settle_threshold": "a number > 0 [m]",
-    "downsample": "a positive integer (keep every k-th sample of ‖ε‖)",
-    "disturbance": "a table (amplitude, omega, phase, onset, duration, scale)",
-    "current": "a table (time_constant, intensity)",
-    "model_error": "a table (range, per_parameter)",
-    "initial": "a table (spread, distribution)",
-    "compare": "an array of tables [[montecarlo.compare]] (label and controller keys)",
-}
-_TABLE_KEYS = {
-    "disturbance": _DISTURBANCE_FIELDS,
-    "current": ("time_constant", "intensity"),
-    "model_error": ("range", "per_parameter"),
-    "initial": ("spread", "distribution"),
-}
-_CONTROLLER_KEYS = tuple(SCENARIO_DEFAULTS["controller"])
-
-
-def _is_int(x: Any) -> bool:
-    return isinstance(x, numbers.Integral) and not isinstance(x, bool)
-
-
-class _Problems(list):
-    def raise_if_any(self, source: str) -> None:
-        if len(self) == 1:
-            raise ValueError(f"{source}: {self[0]}")
-        if self:
-            listed = "\n".join(f"  - {p}" for p in self)
-            raise ValueError(f"{source}: {len(self)} problems in [montecarlo]:\n{listed}")
-
-
-def _unknown(problems: _Problems, table: dict, valid, prefix: str) -> None:
-    for key in table:
-        if key not in valid:
-            problems.append(f"{prefix}{key} is not a known key; expected one of {', '.join(valid)}")
-
-
-def _check_range(
-    problems: _Problems,
-    key: str,
-    value: Any,
-    lower: float | None = None,
-    strict: bool = False,
-    why: str = "",
-):
-    """A finite (lo, hi) pair with lo <= hi and lo >= ``lower`` (lo > ``lower`` if
-    ``strict``; ``why`` says why, in the message); returns floats or None."""
-    if (
-        not isinstance(value, (list, tuple))
-        or len(value) != 2
-        or not all(_is_number(v) for v in value)
-    ):
-        problems.append(f"{key} is {_show(value)}; expected a range [lo, hi] of two numbers")
-        return None
-    lo, hi = float(value[0]), float(value[1])
-    if not (math.isfinite(lo) and math.isfinite(hi)):
-        problems.append(f"{key} is {[lo, hi]!r}; expected finite numbers")
-        return None
-    if lo > hi:
-        problems.append(f"{key} is {[lo, hi]!r}; expected lo <= hi")
-        return None
-    if lower is not None and (lo <= lower if strict else lo < lower):
-        reason = f" ({why})" if why else ""
-        problems.append(f"{key} is {[lo, hi]!r}; expected lo {'>' if strict else '>='} "
-                        f"{lower!r}{reason}")
-        return None
-    return [lo, hi]
-
-
-def _check_per_axis(problems, key, value, labels, positive: bool):
-    """A number (the same on every axis) or one number per label; finite, >= 0 or > 0."""
-    what = "> 0" if positive else ">= 0"
-    if _is_number(value):
-        values = [float(value)] * len(labels)
-    elif isinstance(value, (list, tuple)) and all(_is_number(v) for v in value):
-        if len(value) != len(labels):
-            problems.append(
-                f"{key} has {len(value)} entries; expected {len(labels)} ({', '.join(labels)}) "
-                f"or one number for all"
-            )
-            return None
-        values = [float(v) for v in value]
-    else:
-        problems.append(
-            f"{key} is {_show(value)}; expected a number or {len(labels)} numbers "
-            f"({', '.join(labels)})"
-        )
-        return None
-    bad = [v for v in values if not math.isfinite(v) or (v <= 0 if positive else v < 0)]
-    if bad:
-        problems.append(f"{key} is {_show(value)}; expected finite numbers {what}")
-        return None
-    return values
-
-
-def validate_montecarlo(table: dict, source: str = "<scenario>") -> dict:
-    """Check a scenario file's ``[montecarlo]`` table; return it normalised.
-
-    Keys (all optional): ``n`` (int ≥ 1), ``seed`` (int ≥ 0), ``chunk_size`` (int ≥ 1),
-    ``settle_threshold`` (> 0 m), ``downsample`` (int ≥ 1), and the model tables
-    ``disturbance`` (ranges ``amplitude, omega, phase, onset, duration, scale``; onset,
-    duration, scale ≥ 0), ``current`` (``time_constant`` > 0 s, ``intensity`` ≥ 0, a number or
-    5 per axis; both required), ``model_error`` (``range`` of factors > 0, ``per_parameter``
-    bool), ``initial`` (``spread`` ≥ 0, 10 per state component; ``distribution`` "uniform" |
-    "normal"), and ``compare``: an array of tables, each a ``label`` (string) and controller
-    keys that replace the scenario's ``[controller]`` ones (their values are checked when the
-    merged scenario is validated).
-
-    Returns:
-        A new table: numbers as floats (integers as int), ranges as [lo, hi] lists, per-axis
-        values as 5- or 10-lists, missing keys of a named model filled from ``DEFAULT_TABLE``
-        where it has them. Models the table does not name stay off.
-
-    Raises:
-        ValueError: ``"{source}: montecarlo.<key> is <value>; expected <what>"``, every
-        problem listed.
-    """
-    problems = _Problems()
-    if not isinstance(table, dict):
-        raise ValueError(f"{source}: montecarlo is {_show(table)}; expected a table [montecarlo]")
-    _unknown(problems, table, list(_TOP_KEYS), "montecarlo.")
-    out: dict[str, Any] = {}
-
-    bounds = {"n": (1, MAX_N), "seed": (0, MAX_SEED), "chunk_size": (1, None),
-              "downsample": (1, None)}
-    for key, (minimum, maximum) in bounds.items():
-        if key in table:
-            value = table[key]
-            if not _is_int(value) or value < minimum or (maximum is not None and value > maximum):
-                problems.append(f"montecarlo.{key} is {_show(value)}; expected {_TOP_KEYS[key]}")
-            else:
-                out[key] = int(value)
-    if "settle_threshold" in table:
-        value = table["settle_threshold"]
-        if not _is_number(value) or not math.isfinite(value) or not value > 0:
-            problems.append(
-                f"montecarlo.settle_threshold is {_show(value)}; expected a finite number > 0 [m]"
-            )
-        else:
-            out["settle_threshold"] = float(value)
-
-    for name, keys in _TABLE_KEYS.items():
-        if name not in table:
-            continue
-        sub = table[name]
-        prefix = f"montecarlo.{name}."
-        if not isinstance(sub, dict):
-            problems.append(f"montecarlo.{name} is {_show(sub)}; expected {_TOP_KEYS[name]}")
-            continue
-        _unknown(problems, sub, list(keys), prefix)
-        checked: dict[str, Any] = {}
-        if name == "disturbance":
-            for field in keys:
-                if field in sub:
-                    lower = 0.0 if field in ("onset", "duration", "scale") else None
-                    checked[field] = _check_range(problems, prefix + field, sub[field], lower)
-        elif name == "current":
-            for field in keys:
-                if field not in sub:
-                    problems.append(f"{prefix}{field} is missing; expected {_TOP_KEYS[name]}")
-            if "time_constant" in sub:
-                checked["time_constant"] = _check_per_axis(
-                    problems, prefix + "time_constant", sub["time_constant"], AXIS_LABELS, True
-                )
-            if "intensity" in sub:
-                checked["intensity"] = _check_per_axis(
-                    problems, prefix + "intensity", sub["intensity"], AXIS_LABELS, False
-                )
-        elif name == "model_error":
-            defaults = DEFAULT_TABLE["model_error"]
-            checked["range"] = _check_range(
-                problems, prefix + "range", sub.get("range", defaults["range"]), 0.0,
-                strict=True, why="a model parameter times 0 is a massless or undamped model",
-            )
-            per = sub.get("per_parameter", defaults["per_parameter"])
-            if not isinstance(per, bool):
-                problems.append(f"{prefix}per_parameter is {_show(per)}; expected true or false")
-            checked["per_parameter"] = per
-        elif name == "initial":
-            defaults = DEFAULT_TABLE["initial"]
-            spread = sub.get("spread", defaults["spread"])
-            if _is_number(spread):
-                problems.append(
-                    f"{prefix}spread is {_show(spread)}; expected 10 numbers "
-                    f"({', '.join(STATE_LABELS)})"
-                )
-            else:
-                checked["spread"] = _check_per_axis(
-                    problems, prefix + "spread", spread, STATE_LABELS, False
-                )
-            choice = sub.get("distribution", defaults["distribution"])
-            if choice not in DISTRIBUTIONS:
-                problems.append(
-                    f"{prefix}distribution is {_show(choice)}; expected one of "
-                    f"{', '.join(repr(d) for d in DISTRIBUTIONS)}"
-                )
-            checked["distribution"] = choice
-        out[name] = checked
-
-    if "compare" in table:
-        out["compare"] = _check_compare(problems, table["compare"])
-
-    problems.raise_if_any(source)
-    return out
-
-
-def _check_compare(problems: _Problems, value: Any) -> list | None:
-    if not isinstance(value, list) or not value or not all(isinstance(v, dict) for v in value):
-        problems.append(
-            f"montecarlo.compare is {_show(value)}; expected a non-empty array of tables "
-            f"[[montecarlo.compare]], each a label and controller keys"
-        )
-        return None
-    labels = []
-    for i, entry in enumerate(value):
-        prefix = f"montecarlo.compare[{i}]."
-        _unknown(problems, entry, ["label", *_CONTROLLER_KEYS], prefix)
-        label = entry.get("label")
-        if not isinstance(label, str) or not label:
-            problems.append(f"{prefix}label is {_show(label)}; expected a non-empty string")
-        elif label in labels:
-            problems.append(f"{prefix}label is {label!r}; expected a label not used before")
-        labels.append(label)
-    return copy.deepcopy(value)
+# The study a [montecarlo] table describes
 
 
 def spec_from_table(table: dict | None, base: Scenario | None = None) -> UncertaintySpec:
@@ -586,7 +338,7 @@ def spec_from_table(table: dict | None, base: Scenario | None = None) -> Uncerta
     (``disturbance``, ``current``, ``model_error``, ``initial``), gives ``DEFAULT_TABLE``'s
     models; then the disturbance model is used only if ``base`` has a paper disturbance.
     """
-    if table is None or not any(name in table for name in _TABLE_KEYS):
+    if table is None or not any(name in table for name in MODEL_TABLES):
         table = DEFAULT_TABLE
         if base is not None and _paper_parts(base.disturbance) == []:
             table = {k: v for k, v in table.items() if k != "disturbance"}
@@ -594,7 +346,7 @@ def spec_from_table(table: dict | None, base: Scenario | None = None) -> Uncerta
     if "disturbance" in table:
         d = table["disturbance"]
         disturbance = PaperDisturbanceUncertainty(
-            **{f: _range(d.get(f)) for f in _DISTURBANCE_FIELDS}
+            **{f: _range(d.get(f)) for f in DISTURBANCE_FIELDS}
         )
     if "current" in table:
         c = table["current"]

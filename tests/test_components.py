@@ -16,8 +16,7 @@ import pytest
 
 import jaxauv
 from jaxauv import disturbance as dist
-from jaxauv.paths import PATH_KINDS
-from jaxauv.scenario import build_scenario, merge_defaults, stack
+from jaxauv.scenario import PATH_DEFAULTS, build_scenario, merge_defaults, stack
 
 B = 3
 N_SAMPLES = 100  # 5 s at T = 0.05 s
@@ -51,7 +50,7 @@ def _with(field: str, value) -> jaxauv.Scenario:
 CASES = {
     **{
         f"path.{kind}": ("path", lambda kind=kind: _base(path={"kind": kind}))
-        for kind in PATH_KINDS
+        for kind in PATH_DEFAULTS
     },
     "path.custom": (
         "path",

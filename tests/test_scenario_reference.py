@@ -1,6 +1,8 @@
 """The scenario-file reference (``jaxauv.scenario_reference``) against the code it documents:
 every key of the defaults has an entry, no entry names a key that does not exist, and each
-stated bound and choice is the one the validator enforces."""
+stated bound and choice is the one the validator enforces; and the schema it is read from
+(``jaxauv.config``): every key has a meaning, the defaults are the fields', and every
+registered kind validates, builds and writes back."""
 
 from __future__ import annotations
 
@@ -9,8 +11,16 @@ import re
 
 import pytest
 
+from jaxauv import config
 from jaxauv import scenario_reference as ref
-from jaxauv.scenario_file import validate
+from jaxauv.interfaces import Controller, Disturbance, Path
+from jaxauv.scenario import DEFAULTS, PATH_DEFAULTS, build_scenario
+from jaxauv.scenario_file import dump_config, validate
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
 
 KEYS = dict(ref.documented_keys())
 
@@ -68,3 +78,41 @@ def test_stated_choices_are_the_validators(dotted):
     for choice in choices:
         validate(_config(dotted, choice))
     assert _refused(_config(dotted, "no_such_choice"), dotted)
+
+
+def test_every_key_has_a_meaning_and_a_type():
+    # The page's rows are read from the schema's fields: a field declared without its meaning
+    # would render an empty cell.
+    for dotted, field in config.documented_fields():
+        assert field.doc, dotted
+        assert field.type_text, dotted
+    for field in config.MONTECARLO_FIELDS:
+        assert field.allowed_text, field.key
+
+
+@pytest.mark.parametrize(
+    ("table", "registry", "interface"),
+    [("path", config.PATH_KINDS, Path), ("controller", config.CONTROLLER_KINDS, Controller),
+     ("disturbance", config.DISTURBANCE_KINDS, Disturbance)],
+)
+def test_every_registered_kind_validates_builds_and_round_trips(table, registry, interface):
+    # A kind is registered once (jaxauv.config): its defaults must pass its own checks, its
+    # builder must make a component of the scenario's interface, and the writer must write the
+    # configuration back exactly.
+    for kind in registry:
+        checked = validate({table: {"kind": kind}, "duration": 1.0})
+        assert checked[table]["kind"] == kind
+        assert isinstance(getattr(build_scenario(checked), table), interface), kind
+        assert validate(tomllib.loads(dump_config(checked))) == checked
+
+
+def test_defaults_are_the_fields_defaults():
+    # scenario.DEFAULTS and PATH_DEFAULTS are derived from the fields, not kept beside them.
+    for dotted, field in config.documented_fields():
+        parts = dotted.split(".")
+        if field.default is None:
+            continue
+        node = PATH_DEFAULTS[parts[1]] if parts[0] == "path" and len(parts) == 3 else DEFAULTS
+        for part in parts[2:] if node is not DEFAULTS else parts:
+            node = node[part]
+        assert node == field.default, dotted
