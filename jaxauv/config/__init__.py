@@ -32,6 +32,8 @@ from jaxauv.config._field import Matrix as Matrix
 from jaxauv.config._field import Number as Number
 from jaxauv.config._field import Text as Text
 from jaxauv.config._field import Vector as Vector
+from jaxauv.config._fuzzy import FUZZY_PARAMETER_KEYS as FUZZY_PARAMETER_KEYS
+from jaxauv.config._fuzzy import fuzzy_system as fuzzy_system
 from jaxauv.config._montecarlo import AXIS_LABELS as AXIS_LABELS
 from jaxauv.config._montecarlo import DEFAULT_N as DEFAULT_N
 from jaxauv.config._montecarlo import DEFAULT_SEED as DEFAULT_SEED
@@ -61,7 +63,6 @@ from jaxauv.config._problems import unknown_keys as unknown_keys
 from jaxauv.config._problems import vector as vector
 from jaxauv.config._registry import CONTROLLER_KINDS as CONTROLLER_KINDS
 from jaxauv.config._registry import DISTURBANCE_KINDS as DISTURBANCE_KINDS
-from jaxauv.config._registry import FUZZY_PARAMETER_KEYS as FUZZY_PARAMETER_KEYS
 from jaxauv.config._registry import PATH_KINDS as PATH_KINDS
 from jaxauv.config._registry import Kind as Kind
 from jaxauv.config._registry import array as array
