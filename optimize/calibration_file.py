@@ -37,12 +37,12 @@ raises one ``ValueError`` whose message names the file and the dotted key of eac
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 import pathlib
 import re
 from typing import Any
 
+from jaxauv.config import Problems, suggest, unknown_keys
 from jaxauv.scenario_file import load_config, read_toml
 
 # Leaf → (controller kinds that have it, its dotted key in a scenario file).
@@ -152,23 +152,11 @@ class CalibrationSpec:
     raw: dict  # the file as read, for the fingerprint of a resumed run
 
 
-def _suggest(key: str, valid) -> str:
-    match = difflib.get_close_matches(key, list(valid), n=1, cutoff=0.6)
-    return f" (did you mean {match[0]!r}?)" if match else ""
-
-
-def _unknown(problems: list, table: dict, valid, prefix: str) -> None:
-    for key in table:
-        if key not in valid:
-            problems.append(f"{prefix}{key} is not a known key{_suggest(str(key), valid)}; "
-                            f"expected one of: {', '.join(valid)}")
-
-
 def _positive(x) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x > 0
 
 
-def _check_setting(problems: list, key: str, value: Any, check: str) -> Any:
+def _check_setting(problems: Problems, key: str, value: Any, check: str) -> Any:
     is_int = isinstance(value, int) and not isinstance(value, bool)
     is_num = (is_int or isinstance(value, float)) and math.isfinite(value)
     ok = {
@@ -183,49 +171,49 @@ def _check_setting(problems: list, key: str, value: Any, check: str) -> Any:
         what = {">0": "a number > 0", ">=0": "a number >= 0", "fraction": "a number in (0, 1]",
                 "fraction0": "a number in [0, 1]", "int>0": "a positive integer",
                 "int>=0": "an integer >= 0"}[check]
-        problems.append(f"{key} is {value!r}; expected {what}")
+        problems.fail(f"{key} is {value!r}; expected {what}")
     return float(value) if check in (">0", ">=0", "fraction", "fraction0") and ok else value
 
 
-def _settings(problems: list, raw: dict) -> dict:
+def _settings(problems: Problems, raw: dict) -> dict:
     out = {}
     for table, keys in SETTINGS.items():
         given = raw.get(table, {})
         if not isinstance(given, dict):
-            problems.append(f"{table} is {given!r}; expected a table [{table}]")
+            problems.fail(f"{table} is {given!r}; expected a table [{table}]")
             given = {}
-        _unknown(problems, given, list(keys), f"{table}.")
+        unknown_keys(problems, given, list(keys), f"{table}.")
         out[table] = {k: _check_setting(problems, f"{table}.{k}", given.get(k, default), check)
                       for k, (default, check) in keys.items()}
     return out
 
 
-def _runs(problems: list, raw: Any, base: pathlib.Path) -> list[RunSpec]:
+def _runs(problems: Problems, raw: Any, base: pathlib.Path) -> list[RunSpec]:
     if not isinstance(raw, list) or not raw or not all(isinstance(r, dict) for r in raw):
-        problems.append("run is missing or not an array of tables; expected at least one "
+        problems.fail("run is missing or not an array of tables; expected at least one "
                         "[[run]] with a scenario and a target (mse, mae or converges)")
         return []
     runs, names = [], set()
     for i, r in enumerate(raw):
         where = f"run[{i}]"
-        _unknown(problems, r, RUN_KEYS, f"{where}.")
+        unknown_keys(problems, r, RUN_KEYS, f"{where}.")
         scenario = r.get("scenario")
         if not isinstance(scenario, str):
-            problems.append(f"{where}.scenario is {scenario!r}; expected the path of a "
+            problems.fail(f"{where}.scenario is {scenario!r}; expected the path of a "
                             "scenario file")
             continue
         path = (base / scenario).resolve()
         try:
             config = load_config(path)
         except FileNotFoundError:
-            problems.append(f"{where}.scenario {scenario!r}: no such scenario file ({path})")
+            problems.fail(f"{where}.scenario {scenario!r}: no such scenario file ({path})")
             continue
         except ValueError as err:
-            problems.append(f"{where}.scenario {scenario!r}: {str(err).splitlines()[0]}")
+            problems.fail(f"{where}.scenario {scenario!r}: {str(err).splitlines()[0]}")
             continue
         name = r.get("name", path.stem)
         if not isinstance(name, str) or name in names or not RUN_NAME.fullmatch(name):
-            problems.append(f"{where}.name is {name!r}; expected a name no other run has, of "
+            problems.fail(f"{where}.name is {name!r}; expected a name no other run has, of "
                             "letters, digits, '_', '-' and '.' (it names the run's output file)")
             continue
         names.add(name)
@@ -233,14 +221,14 @@ def _runs(problems: list, raw: Any, base: pathlib.Path) -> list[RunSpec]:
         for metric in ("mse", "mae"):
             value = r.get(metric)
             if value is not None and not _positive(value):
-                problems.append(f"{where}.{metric} is {value!r}; expected a number > 0")
+                problems.fail(f"{where}.{metric} is {value!r}; expected a number > 0")
             targets[metric] = float(value) if _positive(value) else None
         converges = r.get("converges", False)
         if not isinstance(converges, bool):
-            problems.append(f"{where}.converges is {converges!r}; expected true or false")
+            problems.fail(f"{where}.converges is {converges!r}; expected true or false")
             converges = False
         if targets["mse"] is None and targets["mae"] is None and not converges:
-            problems.append(f"{where} ({name}) has no target; expected mse, mae or "
+            problems.fail(f"{where} ({name}) has no target; expected mse, mae or "
                             "converges = true")
         runs.append(RunSpec(name, path, config, targets["mse"], targets["mae"], converges))
     return runs
@@ -268,7 +256,7 @@ def _shape(value) -> tuple:
     return np.shape(np.asarray(value, dtype=float))
 
 
-def _bounds(problems, where, given, start, scale, leaf):
+def _bounds(problems: Problems, where, given, start, scale, leaf):
     import numpy as np
 
     start_a = np.asarray(start, dtype=float)
@@ -287,25 +275,25 @@ def _bounds(problems, where, given, start, scale, leaf):
     except (TypeError, ValueError):
         b = None
     if b is None or b.shape[-1:] != (2,) or not (b.ndim == 1 or b.shape[:-1] == start_a.shape):
-        problems.append(f"{where}.bounds is {given!r}; expected [lower, upper] or one pair per "
+        problems.fail(f"{where}.bounds is {given!r}; expected [lower, upper] or one pair per "
                         f"entry (entries of shape {list(start_a.shape)})")
         return None
     lo = np.broadcast_to(b[..., 0], start_a.shape)
     hi = np.broadcast_to(b[..., 1], start_a.shape)
     if not (np.all(np.isfinite(b)) and np.all(lo < hi)):
-        problems.append(f"{where}.bounds is {given!r}; expected finite lower < upper")
+        problems.fail(f"{where}.bounds is {given!r}; expected finite lower < upper")
         return None
     if scale == "log" and not np.all(lo > 0):
-        problems.append(f"{where}.bounds is {given!r}; a log-scale parameter needs lower > 0")
+        problems.fail(f"{where}.bounds is {given!r}; a log-scale parameter needs lower > 0")
         return None
     return lo, hi
 
 
-def _parameters(problems: list, raw: Any, runs: list[RunSpec]) -> list[ParameterSpec]:
+def _parameters(problems: Problems, raw: Any, runs: list[RunSpec]) -> list[ParameterSpec]:
     import numpy as np
 
     if not isinstance(raw, dict) or not raw:
-        problems.append("parameters is missing or empty; expected at least one "
+        problems.fail("parameters is missing or empty; expected at least one "
                         "[parameters.NAME] table")
         return []
     by_name = {r.name: r for r in runs}
@@ -313,17 +301,17 @@ def _parameters(problems: list, raw: Any, runs: list[RunSpec]) -> list[Parameter
     for name, table in raw.items():
         where = f"parameters.{name}"
         if not isinstance(table, dict):
-            problems.append(f"{where} is {table!r}; expected a table")
+            problems.fail(f"{where} is {table!r}; expected a table")
             continue
-        _unknown(problems, table, PARAMETER_KEYS, f"{where}.")
+        unknown_keys(problems, table, PARAMETER_KEYS, f"{where}.")
         leaf = table.get("leaf", name)
         if leaf == "control_period":
-            problems.append(f"{where}: control_period is static; list its choices in "
+            problems.fail(f"{where}: control_period is static; list its choices in "
                             "[choices] control_period instead")
             continue
         if leaf not in LEAVES:
-            problems.append(f"{where}.leaf {leaf!r} is not a calibratable leaf"
-                            f"{_suggest(str(leaf), LEAVES)}; expected one of: "
+            problems.fail(f"{where}.leaf {leaf!r} is not a calibratable leaf"
+                            f"{suggest(str(leaf), LEAVES)}; expected one of: "
                             f"{', '.join(LEAVES)}")
             continue
         kinds = LEAVES[leaf][0]
@@ -331,20 +319,20 @@ def _parameters(problems: list, raw: Any, runs: list[RunSpec]) -> list[Parameter
         if chosen is None:
             chosen = [r.name for r in runs if r.kind in kinds]
         if not isinstance(chosen, list) or not all(isinstance(c, str) for c in chosen):
-            problems.append(f"{where}.runs is {chosen!r}; expected a list of run names")
+            problems.fail(f"{where}.runs is {chosen!r}; expected a list of run names")
             continue
         bad_runs = False
         for c in chosen:
             if c not in by_name:
-                problems.append(f"{where}.runs names {c!r}, not a run of this file"
-                                f"{_suggest(c, by_name)}; runs: {', '.join(by_name)}")
+                problems.fail(f"{where}.runs names {c!r}, not a run of this file"
+                                f"{suggest(c, by_name)}; runs: {', '.join(by_name)}")
                 bad_runs = True
             elif by_name[c].kind not in kinds:
-                problems.append(f"{where}.runs names {c!r}, whose controller "
+                problems.fail(f"{where}.runs names {c!r}, whose controller "
                                 f"({by_name[c].kind}) has no {leaf}")
                 bad_runs = True
             elif (c, leaf) in owner:
-                problems.append(f"{where}: {leaf} of run {c!r} is already calibrated by "
+                problems.fail(f"{where}: {leaf} of run {c!r} is already calibrated by "
                                 f"parameters.{owner[(c, leaf)]}")
                 bad_runs = True
             else:
@@ -352,14 +340,14 @@ def _parameters(problems: list, raw: Any, runs: list[RunSpec]) -> list[Parameter
         if bad_runs:
             continue
         if not chosen:
-            problems.append(f"{where}: no run has a controller with {leaf}")
+            problems.fail(f"{where}: no run has a controller with {leaf}")
             continue
         scale = table.get("scale", "linear" if leaf in ("kx", "ky", "kz") else "log")
         if scale not in SCALES:
-            problems.append(f"{where}.scale is {scale!r}; expected one of {', '.join(SCALES)}")
+            problems.fail(f"{where}.scale is {scale!r}; expected one of {', '.join(SCALES)}")
             continue
         if leaf in MEMBERSHIP and scale != "log":
-            problems.append(f"{where}.scale is {scale!r}; membership gap ratios are log-scale")
+            problems.fail(f"{where}.scale is {scale!r}; membership gap ratios are log-scale")
             continue
         default_start = _leaf_value(by_name[chosen[0]].config, leaf)
         start = table.get("start", default_start)
@@ -370,7 +358,7 @@ def _parameters(problems: list, raw: Any, runs: list[RunSpec]) -> list[Parameter
         if start_a is None or start_a.shape != _shape(default_start) or not np.all(
             np.isfinite(start_a)
         ):
-            problems.append(f"{where}.start is {start!r}; expected finite numbers of shape "
+            problems.fail(f"{where}.start is {start!r}; expected finite numbers of shape "
                             f"{list(_shape(default_start))}")
             continue
         bounds = _bounds(problems, where, table.get("bounds"), start_a, scale, leaf)
@@ -378,7 +366,7 @@ def _parameters(problems: list, raw: Any, runs: list[RunSpec]) -> list[Parameter
             continue
         lo, hi = bounds
         if not np.all((lo <= start_a) & (start_a <= hi)):
-            problems.append(f"{where}.start {start_a.tolist()!r} is outside its bounds "
+            problems.fail(f"{where}.start {start_a.tolist()!r} is outside its bounds "
                             f"[{lo.tolist()!r}, {hi.tolist()!r}]")
             continue
         out.append(ParameterSpec(name, leaf, tuple(chosen), lo.tolist(), hi.tolist(), scale,
@@ -386,18 +374,18 @@ def _parameters(problems: list, raw: Any, runs: list[RunSpec]) -> list[Parameter
     return out
 
 
-def _seeds(problems: list, raw: Any, parameters: list[ParameterSpec]) -> list[dict]:
+def _seeds(problems: Problems, raw: Any, parameters: list[ParameterSpec]) -> list[dict]:
     import numpy as np
 
     if raw is None:
         return []
     if not isinstance(raw, list) or not all(isinstance(s, dict) for s in raw):
-        problems.append(f"seed is {raw!r}; expected an array of tables [[seed]]")
+        problems.fail(f"seed is {raw!r}; expected an array of tables [[seed]]")
         return []
     by_name = {p.name: p for p in parameters}
     out = []
     for i, seed in enumerate(raw):
-        _unknown(problems, seed, list(by_name), f"seed[{i}].")
+        unknown_keys(problems, seed, list(by_name), f"seed[{i}].")
         values = {}
         for name, value in seed.items():
             if name not in by_name:
@@ -408,10 +396,10 @@ def _seeds(problems: list, raw: Any, parameters: list[ParameterSpec]) -> list[di
             except (TypeError, ValueError):
                 v = None
             if v is None or v.shape != _shape(p.start):
-                problems.append(f"seed[{i}].{name} is {value!r}; expected numbers of shape "
+                problems.fail(f"seed[{i}].{name} is {value!r}; expected numbers of shape "
                                 f"{list(_shape(p.start))}")
             elif not np.all((np.asarray(p.lower) <= v) & (v <= np.asarray(p.upper))):
-                problems.append(f"seed[{i}].{name} {v.tolist()!r} is outside the bounds of "
+                problems.fail(f"seed[{i}].{name} {v.tolist()!r} is outside the bounds of "
                                 f"parameters.{name}")
             else:
                 values[name] = v.tolist()
@@ -419,25 +407,25 @@ def _seeds(problems: list, raw: Any, parameters: list[ParameterSpec]) -> list[di
     return out
 
 
-def _choices(problems: list, raw: Any, runs: list[RunSpec]) -> tuple[float, ...] | None:
+def _choices(problems: Problems, raw: Any, runs: list[RunSpec]) -> tuple[float, ...] | None:
     if raw is None:
         return None
     if not isinstance(raw, dict):
-        problems.append(f"choices is {raw!r}; expected a table [choices]")
+        problems.fail(f"choices is {raw!r}; expected a table [choices]")
         return None
-    _unknown(problems, raw, ["control_period"], "choices.")
+    unknown_keys(problems, raw, ["control_period"], "choices.")
     periods = raw.get("control_period")
     if periods is None:
         return None
     if not isinstance(periods, list) or not periods or not all(_positive(t) for t in periods):
-        problems.append(f"choices.control_period is {periods!r}; expected a list of periods "
+        problems.fail(f"choices.control_period is {periods!r}; expected a list of periods "
                         "> 0 [s]")
         return None
     for t in periods:
         for r in runs:
             n = r.config["duration"] / t
             if abs(n - round(n)) > 1e-9 * n:
-                problems.append(f"choices.control_period {t!r} s does not divide the "
+                problems.fail(f"choices.control_period {t!r} s does not divide the "
                                 f"{r.config['duration']!r} s of run {r.name!r}")
     return tuple(float(t) for t in periods)
 
@@ -464,20 +452,16 @@ def load_calibration(path: str | pathlib.Path) -> CalibrationSpec:
 def check_calibration(raw: dict, source: pathlib.Path) -> CalibrationSpec:
     """Check a calibration table read from ``source`` (scenario paths are relative to its
     directory); see ``load_calibration``."""
-    problems: list[str] = []
-    _unknown(problems, raw, TOP_KEYS, "")
+    problems = Problems()
+    unknown_keys(problems, raw, TOP_KEYS, "")
     name = raw.get("name", source.stem)
     if not isinstance(name, str):
-        problems.append(f"name is {name!r}; expected a string")
+        problems.fail(f"name is {name!r}; expected a string")
     runs = _runs(problems, raw.get("run"), source.parent)
     parameters = _parameters(problems, raw.get("parameters"), runs) if runs else []
     seeds = _seeds(problems, raw.get("seed"), parameters)
     periods = _choices(problems, raw.get("choices"), runs)
     settings = _settings(problems, raw)
-    if problems:
-        if len(problems) == 1:
-            raise ValueError(f"{source}: {problems[0]}")
-        listed = "\n".join(f"  - {q}" for q in problems)
-        raise ValueError(f"{source}: {len(problems)} problems:\n{listed}")
+    problems.raise_if_any(str(source))
     return CalibrationSpec(str(name), source, tuple(runs), tuple(parameters), tuple(seeds),
                            periods, settings, raw)
