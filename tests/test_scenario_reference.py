@@ -116,3 +116,16 @@ def test_defaults_are_the_fields_defaults():
         for part in parts[2:] if node is not DEFAULTS else parts:
             node = node[part]
         assert node == field.default, dotted
+
+
+def test_stated_plant_parameter_bounds_are_the_validators():
+    # plant.params states "W, m.. > 0; d.. >= 0"; read the bounds off the page and check each
+    # against the validator, at the edge and past it.
+    stated = ref.ALLOWED["plant.params"].split("(")[-1].rstrip(")")
+    positive, non_negative = (part.split(" >")[0].split(", ") for part in stated.split("; "))
+    for name in positive:
+        assert _refused({"plant": {"params": {name: 0.0}}}, name), name
+        validate({"plant": {"params": {name: 1.0}}})
+    for name in non_negative:
+        assert _refused({"plant": {"params": {name: -1.0}}}, name), name
+        validate({"plant": {"params": {name: 0.0}}})

@@ -35,6 +35,7 @@ DEFAULT_THETA_LIMIT = 1.5
 
 _MASSES = ("m11", "m22", "m33", "m55", "m66")
 _DAMPING = ("d11", "d22", "d33", "d55", "d66")
+_POSITIVE = ("W", *_MASSES)
 _HALF_PI = f"pi/2 ({math.pi / 2!r}): the kinematics divide by cos(theta)"
 
 
@@ -83,7 +84,7 @@ class _Parameters:
         out: dict[str, Any] = {}
         for name in PARAM_NAMES:
             given = value.get(name, NOMINAL_VALUES[name])
-            bound = "> 0" if name in (*_MASSES, "W") else ">= 0" if name in _DAMPING else ""
+            bound = "> 0" if name in _POSITIVE else ">= 0" if name in _DAMPING else ""
             out[name] = number(p, f"{key}.{name}", given, bound)
         return BAD if any(x is BAD for x in out.values()) else out
 
@@ -129,7 +130,8 @@ _OWN_FIELDS = (
     Field("controller.model", "case1", _Parameters(Choice(MODEL_NAMES).allowed), "",
           "the parameter set in the controller's model terms"),
     Field("plant.params", "nominal",
-          _Parameters('"nominal" or a table of ' + ", ".join(PARAM_NAMES) + " (each > 0)"), "",
+          _Parameters('"nominal" or a table of ' + ", ".join(PARAM_NAMES)
+                      + f" ({', '.join(_POSITIVE)} > 0; {', '.join(_DAMPING)} >= 0)"), "",
           'the vehicle: "nominal" or a table of the twelve parameters by name'),
     Field("disturbance.kind", "paper", Choice(tuple(DISTURBANCE_KINDS)), "", "the disturbance"),
 )
