@@ -472,12 +472,7 @@ def _checked_state(state, path, n_t: int, n_units: int, steps: int) -> dict:
     def refuse(what: str):
         return ckpt.CheckpointError(f"{path}: {what}")
 
-    if not isinstance(state, dict) or not set(_STATE_KEYS) <= set(state):
-        keys = sorted(state) if isinstance(state, dict) else state
-        raise refuse(f"its state has the keys {keys!r:.80}; expected {', '.join(_STATE_KEYS)}")
-    for key, kind in _STATE_KEYS.items():
-        if not isinstance(state[key], kind) or (isinstance(state[key], bool) and kind is not bool):
-            raise refuse(f"state.{key} is {state[key]!r:.60}; expected a {kind}")
+    ckpt.checked_state_keys(state, path, _STATE_KEYS, optional={"best_terms": dict})
     for key in ("screen", "screen_runs"):
         rows = state[key]
         if len(rows) != n_t or any(not isinstance(row, list) or len(row) != n_units

@@ -155,6 +155,46 @@ def load(
     return out, meta
 
 
+_KIND_NAMES = {int: "an integer", float: "a number", (int, float): "a number",
+               bool: "true or false", list: "a list", dict: "a table", str: "a string"}
+
+
+def _shown(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def checked_state_keys(
+    state, path, kinds: dict[str, type | tuple[type, ...]],
+    optional: dict[str, type | tuple[type, ...]] | None = None,
+) -> dict:
+    """A checkpoint's loop state (the JSON ``state`` of its meta), refused unless it is a table
+    holding every key of ``kinds`` and no key but those and ``optional``'s, each value of its
+    key's type (a JSON ``true``/``false`` never passes for a number).
+
+    The caller checks the values' ranges; this checks only what every tuning loop's state
+    shares, so each loop's refusals read the same.
+
+    Raises:
+        CheckpointError: naming ``path``, the key and its value, and what was expected.
+    """
+    optional = optional or {}
+    expected = ", ".join(kinds) + (f" (and optionally {', '.join(optional)})" if optional else "")
+    if not isinstance(state, dict):
+        raise CheckpointError(f"{path}: its state is {_shown(state)}; expected the keys {expected}")
+    if not set(kinds) <= set(state) <= set(kinds) | set(optional):
+        raise CheckpointError(f"{path}: its state has the keys {_shown(sorted(state))}; "
+                              f"expected the keys {expected}")
+    for key, kind in {**kinds, **optional}.items():
+        if key not in state:
+            continue
+        value = state[key]
+        if not isinstance(value, kind) or (isinstance(value, bool) and kind is not bool):
+            raise CheckpointError(f"{path}: state.{key} is {_shown(value)}; expected "
+                                  f"{_KIND_NAMES.get(kind, f'a {kind}')}")
+    return state
+
+
 def interrupted_message(path: pathlib.Path, where: Callable[[dict], str], resume: str) -> str:
     """What a signal leaves a checkpointed command: the last checkpoint at ``path``, with
     ``where(state)`` saying how far it got (``state`` as saved in its meta), and the command

@@ -775,13 +775,7 @@ _STATE_KEYS = {"step": int, "best_step": int, "best_validation": (int, float),
 
 def _checked_state(state, path) -> dict:
     """The checkpoint's loop state, refused if any entry is missing or out of range."""
-    if not isinstance(state, dict) or set(state) != set(_STATE_KEYS):
-        raise ckpt.CheckpointError(f"{path}: its state is {_shown(state)}; expected the keys "
-                                   f"{', '.join(_STATE_KEYS)}")
-    for key, kind in _STATE_KEYS.items():
-        if not isinstance(state[key], kind) or isinstance(state[key], bool):
-            raise ckpt.CheckpointError(f"{path}: state.{key} is {_shown(state[key])}; expected "
-                                       f"{'an integer' if kind is int else 'a ' + str(kind)}")
+    ckpt.checked_state_keys(state, path, _STATE_KEYS)
     step, best_step = state["step"], state["best_step"]
     if not (0 <= best_step <= step <= MAX_STEPS):
         raise ckpt.CheckpointError(f"{path}: state.step is {step} and best_step {best_step}; "

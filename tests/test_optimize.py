@@ -326,6 +326,40 @@ def test_resume_refuses_a_non_finite_leaf_and_cleans_temporaries(base, finished)
         _resume(base, finished)
 
 
+@pytest.mark.parametrize(
+    ("state", "expected"),
+    [
+        ([1, 2], "its state is [1, 2]; expected the keys step, elapsed (and optionally done)"),
+        ({"step": 1}, "its state has the keys ['step']; expected the keys step, elapsed"),
+        ({"step": 1, "elapsed": 0.0, "extra": 1}, "has the keys ['elapsed', 'extra', 'step']"),
+        ({"step": True, "elapsed": 0.0}, "state.step is True; expected an integer"),
+        ({"step": 1, "elapsed": "0"}, "state.elapsed is '0'; expected a number"),
+        ({"step": 1, "elapsed": 0, "done": 1}, "state.done is 1; expected true or false"),
+    ],
+    ids=["not-a-table", "missing", "unknown", "bool-for-int", "str-for-number", "int-for-bool"],
+)
+def test_checkpoint_state_keys_are_refused_by_name(state, expected):
+    kinds, optional = {"step": int, "elapsed": (int, float)}, {"done": bool}
+    with pytest.raises(optimize.checkpoint.CheckpointError) as info:
+        optimize.checkpoint.checked_state_keys(state, "run/checkpoint.npz", kinds, optional)
+    assert str(info.value).startswith("run/checkpoint.npz: ") and expected in str(info.value)
+    assert optimize.checkpoint.checked_state_keys(
+        {"step": 0, "elapsed": 1.5, "done": False}, "p", kinds, optional)["step"] == 0
+
+
+def test_resume_refuses_a_mistyped_state_entry(base, finished):
+    path = finished / "checkpoint.npz"
+    with np.load(path) as f:
+        arrays = {k: f[k] for k in f.files}
+    meta = json.loads(bytes(arrays["meta"]).decode())
+    meta["state"]["best_step"] = False
+    arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+    np.savez(path, **arrays)
+    with pytest.raises(optimize.checkpoint.CheckpointError,
+                       match="state.best_step is False; expected an integer"):
+        _resume(base, finished)
+
+
 def test_resume_gives_the_losses_of_an_uninterrupted_run(base, uninterrupted, tmp_path):
     with pytest.raises(Interrupted):
         _tune(base, tmp_path, steps=5, stop_at=3)
