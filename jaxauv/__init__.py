@@ -37,7 +37,6 @@ from jaxauv.interfaces import Controller as Controller
 from jaxauv.interfaces import Disturbance as Disturbance
 from jaxauv.interfaces import Observer as Observer
 from jaxauv.interfaces import Path as Path
-from jaxauv.interfaces import PlantParameters as PlantParameters
 from jaxauv.monte_carlo import MonteCarloResult as MonteCarloResult
 from jaxauv.monte_carlo import montecarlo as montecarlo
 from jaxauv.monte_carlo import run_batch as run_batch  # deprecated alias

@@ -1,10 +1,22 @@
-"""What a path, a controller, a disturbance, plant parameters and an observer must provide.
+"""What a path, a controller, a disturbance and an observer must provide.
 
 These are the extension points of the closed loop (``jaxauv.closed_loop``): a ``Scenario``
-holds one of each, and any object that satisfies the protocol below can take the place of a
-built-in one (``jaxauv.LinePath``, ``jaxauv.PIDController``, ``jaxauv.PaperDisturbance``, …).
-The protocols are structural (``typing.Protocol``): nothing needs to inherit from them, and
-``isinstance(obj, jaxauv.Controller)`` checks that the methods exist (not their signatures).
+holds one path, controller and disturbance, and any object that satisfies the protocol below
+can take the place of a built-in one (``jaxauv.LinePath``, ``jaxauv.PIDController``,
+``jaxauv.PaperDisturbance``, …). The protocols are structural (``typing.Protocol``): nothing
+needs to inherit from them, and ``isinstance(obj, jaxauv.Controller)`` checks that the methods
+exist (not their signatures).
+
+The plant
+---------
+The plant's equations are fixed: ``jaxauv.plant.dynamics`` (eqs. 2–3) is what the loop
+integrates, and it reads the twelve fields of ``jaxauv.PlantParams`` (Table 6). So the plant's
+extension point is its parameters, not a protocol: another vehicle is a ``PlantParams`` with
+its own values (``PlantParams.from_dict``, ``jaxauv.params.nominal().scaled(...)``), a batch of
+vehicles one whose fields have a leading batch axis (as ``jaxauv.stack_scenarios`` builds), and
+the same type is a controller's believed ``model``. A plant with other equations (roll,
+nonlinear damping) is a change of ``jaxauv.plant.dynamics`` and of ``PlantParams``, which
+``tests/test_plant.py`` checks against SciPy's ``solve_ivp``.
 
 PyTrees
 -------
@@ -64,6 +76,7 @@ from typing import Any, Protocol, runtime_checkable
 import jax
 
 from jaxauv.controllers import Measurement
+from jaxauv.params import PlantParams
 
 
 @runtime_checkable
@@ -126,7 +139,7 @@ class Disturbance(Protocol):
       realisation, a PyTree whose leaves have leading axis ``n_samples`` (e.g. a random
       process sampled at the control instants), or ``None``. ``n_samples`` is a Python int.
     - ``force(t, plant, held) -> (5,)``: τw = (τwu, τwv, τww [N], τwq, τwr [N m]) at time
-      ``t`` [s] for a plant with parameters ``plant`` (``PlantParameters``), ``held`` being
+      ``t`` [s] for a plant with parameters ``plant`` (``jaxauv.PlantParams``), ``held`` being
       sample k's slice of the sequence (``None`` when ``sequence`` returned ``None``). It is
       evaluated at every RK4 stage time within a sample, so ``held`` is a zero-order hold
       and ``t`` varies continuously.
@@ -137,32 +150,7 @@ class Disturbance(Protocol):
 
     def sequence(self, n_samples: int, T: jax.Array) -> Any: ...
 
-    def force(self, t: jax.Array, plant: PlantParameters, held: Any = None) -> jax.Array: ...
-
-
-@runtime_checkable
-class PlantParameters(Protocol):
-    """The parameters of the 5-DOF plant (paper Table 6) that ``jaxauv.plant.dynamics``
-    reads, each a traced scalar (with lanes, shape (B,) or (1,)).
-
-    ``W`` weight [N], ``GML`` longitudinal metacentric height [m], ``m11, m22, m33`` [kg]
-    and ``m55, m66`` [kg m²] inertia including added mass, ``d11, d22, d33`` [kg/s] and
-    ``d55, d66`` [kg m²/s] linear damping. ``jaxauv.PlantParams`` is the implementation;
-    the same type serves as a controller's believed ``model``.
-    """
-
-    W: jax.Array
-    GML: jax.Array
-    m11: jax.Array
-    m22: jax.Array
-    m33: jax.Array
-    m55: jax.Array
-    m66: jax.Array
-    d11: jax.Array
-    d22: jax.Array
-    d33: jax.Array
-    d55: jax.Array
-    d66: jax.Array
+    def force(self, t: jax.Array, plant: PlantParams, held: Any = None) -> jax.Array: ...
 
 
 @runtime_checkable

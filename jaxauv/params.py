@@ -20,6 +20,10 @@ class PlantParams:
     terms including added mass [kg, kg m²], ``d11 … d66`` linear damping [kg/s, kg m²/s].
     Every field is a traced scalar, so a batch of models is a ``PlantParams`` with a leading
     axis, and ``jax.grad`` reaches each one.
+
+    This is the plant's extension point: ``jaxauv.plant.dynamics`` (eqs. 2–3) reads exactly
+    these twelve fields, so another vehicle is a ``PlantParams`` with its own values, and the
+    same type is a controller's believed ``model``.
     """
 
     W: jax.Array

@@ -159,7 +159,7 @@ def test_components_satisfy_the_protocols():
     assert isinstance(s.controller, jaxauv.Controller)
     assert isinstance(s.path, jaxauv.Path)
     assert isinstance(s.disturbance, jaxauv.Disturbance)
-    assert isinstance(s.plant, jaxauv.PlantParameters)
+    assert isinstance(s.plant, jaxauv.PlantParams)
     assert not isinstance(s.path, jaxauv.Controller)
 
 
