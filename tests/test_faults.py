@@ -804,8 +804,10 @@ def test_sigint_and_sigterm_end_calibrate_promptly_with_its_checkpoint_named(tmp
         if code == status and (out / "checkpoint.npz").exists():
             assert "kept; resume with: jaxauv calibrate" in err and "--resume" in err, err
         # No set committed by an interrupted run; its checkpoint and log, written in place
-        # while it runs, may be there.
-        assert _assert_consistent(out, frozenset({"checkpoint.npz", "log.csv"})) is None
+        # while it runs, may be there. A signal that comes before the command has made its
+        # output directory (start-up takes longer on a loaded machine) leaves none at all.
+        if out.exists():
+            assert _assert_consistent(out, frozenset({"checkpoint.npz", "log.csv"})) is None
 
 
 def test_a_set_may_hold_files_in_one_folder(tmp_path):
