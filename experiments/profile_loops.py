@@ -19,7 +19,8 @@ gradient costs read the first line, the wall time of the forward pass and of rev
 two parts (``jax.vjp``'s primal-and-residuals pass and the pullback), interleaved.
 Source files are named by their path in the repository. The fuzzy scheduler's kernels are
 attributed to ``jaxauv/fuzzy/_scheduler.py`` as a whole (its JVP rule's frames end at the
-``custom_jvp`` call there).
+``custom_jvp`` call there); the backward loop's kernels of the plant's JVP rule are counted
+under ``jaxauv/closed_loop.py``, whose RK4 stages call ``jaxauv.plant.dynamics``.
 """
 
 from __future__ import annotations

@@ -137,5 +137,8 @@ def test_profile_loops_attributes_the_gradients_two_loops(controller):
     assert lines[0].startswith("wall: forward "), result.stdout
     loops = {line.split(":")[0]: line for line in lines if line.startswith("loop ")}
     assert set(loops) == {"loop 0", "loop 1"}, result.stdout
-    assert "plant.py" in loops["loop 0"] and "plant.py" in loops["loop 1"], result.stdout
+    # The plant's JVP rule leaves the backward loop no kernel whose instructions come mostly
+    # from plant.py: its transpose is counted under closed_loop.py, whose RK4 stages call it.
+    assert "plant.py" in loops["loop 0"] and "closed_loop.py" in loops["loop 1"], result.stdout
+    assert "guidance.py" in loops["loop 1"], result.stdout
     assert ("jaxauv/fuzzy/" in loops["loop 0"]) == (controller == "fuzzy"), result.stdout

@@ -113,3 +113,81 @@ def test_unforced_vehicle_decelerates_and_keeps_heading():
     np.testing.assert_allclose(Xdot[5], -p.d11 / p.m11 * 2.0, rtol=1e-15)
     np.testing.assert_allclose(Xdot[6:], 0.0, atol=0.0)
     np.testing.assert_allclose(Xdot[:2], 2.0 * np.array([np.cos(0.3), np.sin(0.3)]), rtol=1e-15)
+
+
+def _reference_rates(p, X, tau, tau_w):
+    """Eqs. (2)–(3) once more, written independently of ``jaxauv.plant`` (no hand-written
+    derivative), for JAX's own autodiff to differentiate."""
+    _, _, _, th, ps, u, v, w, q, r = (X[i] for i in range(10))
+    c, s = jnp.cos(th), jnp.sin(th)
+    hor = u * c + w * s
+    return jnp.stack([
+        hor * jnp.cos(ps) - v * jnp.sin(ps), hor * jnp.sin(ps) + v * jnp.cos(ps), -u * s + w * c,
+        q, r / c,
+        (p.m22 * v * r - p.m33 * w * q - p.d11 * u + tau[0] + tau_w[0]) / p.m11,
+        (-p.m11 * u * r - p.d22 * v + tau_w[1]) / p.m22,
+        (p.m11 * u * q - p.d33 * w + tau_w[2]) / p.m33,
+        ((p.m33 - p.m11) * u * w - p.d55 * q - p.W * p.GML * s + tau[1] + tau_w[3]) / p.m55,
+        ((p.m11 - p.m22) * u * v - p.d66 * r + tau[2] + tau_w[4]) / p.m66,
+    ])
+
+
+def _plant_point(lanes=5, seed=0):
+    """A state, τ and τw in the batch-last layout (10, lanes), with the plant's parameters
+    shared across the lanes (a lane axis of 1), as the batch loop holds them; and random
+    tangents of each, the parameters' included."""
+    from jaxauv.params import nominal
+
+    rng = np.random.default_rng(seed)
+    X = jnp.asarray(rng.normal(size=(10, lanes)) * [[10], [10], [5], [0.4], [3], [2], [0.3],
+                                                     [0.3], [0.1], [0.1]])
+    tau = jnp.asarray(rng.normal(size=(3, lanes)) * 50)
+    tau_w = jnp.asarray(rng.normal(size=(5, lanes)))
+    p = jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], nominal())
+    primals = (p, X, tau, tau_w)
+    tangents = jax.tree_util.tree_map(lambda x: jnp.asarray(rng.normal(size=x.shape)), primals)
+    return primals, tangents
+
+
+def test_dynamics_derivatives_equal_autodiff_of_the_equations():
+    """The plant's written-out JVP rule against JAX's autodiff of eqs. (2)–(3) written
+    independently: forward mode in every input at once (parameters included), reverse mode
+    (the transpose a gradient runs), and with the parameters' tangent absent (the rule's
+    other path). Both sides are the same products in another order, so they agree to
+    rounding: 1e-13 relative to each output row's scale."""
+    from jaxauv.plant import dynamics
+
+    primals, tangents = _plant_point()
+    out, d_out = jax.jit(lambda p, t: jax.jvp(dynamics, p, t))(primals, tangents)
+    ref, d_ref = jax.jvp(_reference_rates, primals, tangents)
+    np.testing.assert_allclose(out, ref, rtol=1e-14, atol=0)
+    scale = np.abs(d_ref).max(axis=1, keepdims=True)
+    assert np.abs(d_out - d_ref).max() <= 1e-13 * scale.max()
+    assert np.all(np.abs(d_out - d_ref) <= 1e-13 * scale)
+
+    p, X, tau, tau_w = primals
+    state_only = jax.jvp(lambda x: dynamics(p, x, tau, tau_w), (X,), (tangents[1],))[1]
+    state_ref = jax.jvp(lambda x: _reference_rates(p, x, tau, tau_w), (X,), (tangents[1],))[1]
+    assert np.all(np.abs(state_only - state_ref) <= 1e-13 * np.abs(state_ref).max(1, keepdims=True))
+
+    cotangent = jnp.asarray(np.random.default_rng(1).normal(size=out.shape))
+    grads = jax.vjp(dynamics, *primals)[1](cotangent)
+    grads_ref = jax.vjp(_reference_rates, *primals)[1](cotangent)
+    for g, r in zip(jax.tree_util.tree_leaves(grads), jax.tree_util.tree_leaves(grads_ref),
+                    strict=True):
+        assert g.shape == r.shape
+        np.testing.assert_allclose(g, r, rtol=1e-12, atol=1e-13 * np.abs(r).max())
+
+
+def test_dynamics_derivative_matches_central_differences():
+    """The JVP along a random direction of (state, τ, τw) against a central difference of the
+    rates: h = 1e-5 relative leaves truncation O(h²) and rounding ~1e-16/h, both under 1e-8
+    of the tangent's scale."""
+    from jaxauv.plant import dynamics
+
+    (p, X, tau, tau_w), (_, dX, d_tau, d_tau_w) = _plant_point(lanes=3, seed=2)
+    _, d_out = jax.jvp(lambda *a: dynamics(p, *a), (X, tau, tau_w), (dX, d_tau, d_tau_w))
+    h = 1e-5
+    at = lambda k: dynamics(p, X + k * h * dX, tau + k * h * d_tau, tau_w + k * h * d_tau_w)  # noqa: E731
+    fd = (at(1) - at(-1)) / (2 * h)
+    assert np.abs(d_out - fd).max() <= 1e-8 * np.abs(fd).max()
