@@ -51,7 +51,8 @@ HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results" / "benchmark.json"
 QUICK_RESULTS = HERE / "results" / "benchmark-quick.json"  # untracked: a smoke run's output
 ACCELERATOR_RESULTS = HERE / "results" / "benchmark-gpu.json"
-PARTS = ("throughput", "sharded", "montecarlo", "numpy", "fuzzy", "compile", "gradient", "memory")
+PARTS = ("throughput", "sharded", "montecarlo", "numpy", "fuzzy", "compile", "gradient_compile",
+         "gradient", "memory")
 # On a GPU, JAX would otherwise take 75 % of the device's memory when it starts: the float32
 # and memory subprocesses need theirs while this process lives, and the memory part reads the
 # allocator's peak, which preallocation would make the pool's size. Read when JAX starts.
@@ -375,6 +376,46 @@ def part_compile(horizons, batch) -> list[dict]:
     return rows
 
 
+def part_gradient_compile(batch, steps) -> list[dict]:
+    """Lower and compile time of a first gradient through the public ``simulate_batch``:
+    ``value_and_grad`` of the batch-mean MSE with respect to the initial gains and to the
+    whole fuzzy system (memberships, universes, rules), per defuzzifier, with and without
+    ``checkpoint`` (what ``optimize.tune`` uses)."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxauv import simulate_batch
+
+    rows = []
+    for target in ("gains", "system"):
+        for mode in GRADIENT_MODES:
+            for checkpoint in (False, True):
+                scenarios = ellipse_batch(mode, batch, steps)
+
+                def loss(system, scenarios=scenarios, checkpoint=checkpoint):
+                    # One system shared by the batch, as tuning it would be.
+                    system = jax.tree_util.tree_map(
+                        lambda a: jnp.broadcast_to(a, (batch, *a.shape)), system
+                    )
+                    c = dataclasses.replace(scenarios.controller, system=system)
+                    s = dataclasses.replace(scenarios, controller=c)
+                    return jnp.mean(simulate_batch(s, checkpoint=checkpoint, record=False).mse)
+
+                if target == "gains":
+                    loss, x = gain_loss(scenarios, checkpoint)
+                else:
+                    x = jax.tree_util.tree_map(lambda a: a[0], scenarios.controller.system)
+                start = time.perf_counter()
+                jax.jit(jax.value_and_grad(loss)).lower(x).compile()
+                seconds = time.perf_counter() - start
+                rows.append({"target": target, "defuzz": mode, "checkpoint": checkpoint,
+                             "batch": batch, "steps": steps, "compile_seconds": seconds,
+                             "load": os.getloadavg()})
+                print(f"  gradient compile {target:6s} {mode:14s} checkpoint={checkpoint!s:5s}: "
+                      f"{seconds:.1f} s", flush=True)
+    return rows
+
+
 def gain_mse(scenarios, checkpoint=False):
     """Each realisation's MSE (B,) as a function of the initial gains {kp, ki, kd} (B, 3),
     through the public ``simulate_batch``, as a user would write it (the traced gains run
@@ -534,7 +575,8 @@ def _sizes(quick: bool, accelerator: bool = False) -> dict:
         return {"batches": [1, 64], "steps": 20, "numpy_batches": [1, 64], "numpy_steps": 3,
                 "repeats": 1, "passes": 2, "fuzzy_points": 4096, "skfuzzy_points": 20,
                 "horizons": [50, 100], "grad_cases": [(m, 8, 20) for m in GRADIENT_MODES],
-                "sharded_batches": [64], "mem_batch": 8, "mem_steps": 40, "mc_n": 64}
+                "sharded_batches": [64], "mem_batch": 8, "mem_steps": 40, "mc_n": 64,
+                "compile_gradient_steps": 100}
     if accelerator:
         # B = 1 says nothing of a GPU; the NumPy baseline (on the host) at the target batch.
         return {"batches": [64, 1024, 4096, 16384, 65536], "steps": 200,
@@ -543,7 +585,8 @@ def _sizes(quick: bool, accelerator: bool = False) -> dict:
                 # The targets' batch, and a larger one (XLA's temporaries for a gradient come to
                 # about 1.7 kB per realisation and sample: 2.8 GB here).
                 "grad_cases": [(m, 4096, 100) for m in GRADIENT_MODES] + [("exact", 16384, 100)],
-                "sharded_batches": [], "mem_batch": 256, "mem_steps": 4000, "mc_n": 65536}
+                "sharded_batches": [], "mem_batch": 256, "mem_steps": 4000, "mc_n": 65536,
+                "compile_gradient_steps": 9000}
     return {"batches": [1, 64, 1024, 4096, 16384], "steps": 200,
             "numpy_batches": [1, 64, 1024, 4096, 16384], "numpy_steps": 20,
             "repeats": 2, "passes": 5, "fuzzy_points": 65536, "skfuzzy_points": 100,
@@ -551,7 +594,8 @@ def _sizes(quick: bool, accelerator: bool = False) -> dict:
             # The targets' batch (4096) too, at a horizon whose residuals fit in memory.
             "grad_cases": [(m, 64, 400) for m in GRADIENT_MODES]
             + [(m, 4096, 100) for m in GRADIENT_MODES],
-            "mem_batch": 256, "mem_steps": 4000, "mc_n": 4096}
+            "mem_batch": 256, "mem_steps": 4000, "mc_n": 4096,
+            "compile_gradient_steps": 9000}  # the paper's 450 s ellipse horizon
 
 
 def table(results: dict) -> str:
@@ -586,6 +630,10 @@ def table(results: dict) -> str:
     lines += ["compile time [s]"] if "compile" in results else []
     for r in results.get("compile", []):
         lines.append(f"  {r['defuzz']:9s} {r['steps']:6d} steps: {r['compile_seconds']:.2f}")
+    lines += ["first gradient, lower + compile [s]"] if "gradient_compile" in results else []
+    for r in results.get("gradient_compile", []):
+        lines.append(f"  {r['target']:6s} {r['defuzz']:14s} checkpoint={r['checkpoint']!s:5s} "
+                     f"B={r['batch']} {r['steps']} steps: {r['compile_seconds']:.1f}")
     lines += ["value_and_grad / forward"] if "gradient" in results else []
     for r in results.get("gradient", []):
         lines.append(f"  {r['defuzz']:14s} B={r['batch']} {r['steps']} steps: {r['ratio']:.2f}")
@@ -655,6 +703,8 @@ def main(argv=None) -> int:
             z["fuzzy_points"], z["skfuzzy_points"], z["repeats"]
         )),
         "compile": ("compile time", lambda: part_compile(z["horizons"], 64)),
+        "gradient_compile": ("first gradient's compile time",
+                             lambda: part_gradient_compile(64, z["compile_gradient_steps"])),
         "gradient": ("value_and_grad", lambda: part_gradient(z["grad_cases"], z["passes"])),
         "memory": ("gradient memory (subprocesses)", lambda: [
             _subprocess(["--part", "memory", "--checkpoint", str(c), *sizes]) for c in (0, 1)

@@ -63,11 +63,12 @@ def _weighted_centroid(system: FuzzySystem, mu: jax.Array, y: jax.Array, weights
     return safe_ratio(moment, area, midpoint(system, mu.ndim - 2))
 
 
-def discrete_centroid(system: FuzzySystem, strengths: jax.Array) -> jax.Array:
+def discrete_centroid(system: FuzzySystem, strengths: jax.Array, whole: bool = False) -> jax.Array:
     """(3, *query) centroid of the aggregated set sampled at ``system.resolution`` points of
-    each output universe; ``strengths`` (3, n, *query) are the output sets' W."""
+    each output universe; ``strengths`` (3, n, *query) are the output sets' W; ``whole`` as
+    for ``aggregate``."""
     y = _grid(system, system.resolution)
-    return _weighted_centroid(system, aggregate(system, strengths, y), y)
+    return _weighted_centroid(system, aggregate(system, strengths, y, whole), y)
 
 
 # ---------------------------------------------------------------------------------------
@@ -198,17 +199,17 @@ def _simpson_weights(m: int) -> np.ndarray:
     return weights / 3.0
 
 
-def exact_centroid(system: FuzzySystem, strengths: jax.Array) -> jax.Array:
+def exact_centroid(system: FuzzySystem, strengths: jax.Array, whole: bool = False) -> jax.Array:
     """(3, *query) continuous centroid of the aggregated set of strengths (3, n, *query):
     closed form for triangular sets, composite Simpson on ``GAUSSIAN_EXACT_POINTS`` points
-    for Gaussian sets."""
+    for Gaussian sets (``whole`` as for ``aggregate``)."""
     if system.family == "triangular":
         area, moment = _triangular_area_moment(
             system.output_centres, system.output_universe, strengths
         )
         return safe_ratio(moment, area, midpoint(system, strengths.ndim - 2))
     y = _grid(system, GAUSSIAN_EXACT_POINTS)
-    mu = aggregate(system, strengths, y)
+    mu = aggregate(system, strengths, y, whole)
     # The grid spacing cancels in the ratio, so unscaled Simpson weights suffice.
     weights = jnp.asarray(_simpson_weights(GAUSSIAN_EXACT_POINTS), dtype=float)
     return _weighted_centroid(system, mu, y, weights)

@@ -49,7 +49,8 @@ from jaxauv.fuzzy._defuzzify import (
     safe_ratio,
     triangle_layout,
 )
-from jaxauv.fuzzy._inference import supported_strengths
+from jaxauv.fuzzy._inference import clipped_max, supported_strengths
+from jaxauv.fuzzy._layout import lead
 from jaxauv.fuzzy._rules import set_terms, t_norm
 from jaxauv.fuzzy._scheduler import evaluate, scheduled
 from jaxauv.fuzzy._sets import input_grades
@@ -87,8 +88,24 @@ def _max_sharing_ties(terms: list, slopes: list[list], zero: jax.Array):
     return best, means
 
 
-@functools.partial(supported_strengths.defjvp, symbolic_zeros=True)
-def _supported_strengths_jvp(rule_support, tnorm, primals, tangents):
+def _rule_layout(table: np.ndarray):
+    """For a (3, n, n) rule table: the index arrays (o, a, b, j) of each rule's own weight
+    ``rules[o, a, b, table[o, a, b]]`` and the (3, n, n, n) one-hot of the set each rule
+    names."""
+    o, a, b = np.indices(table.shape)
+    onehot = (table[..., None] == np.arange(table.shape[-1])).astype(float)
+    return (o, a, b, table), onehot
+
+
+def _by_set(onehot: np.ndarray, x: jax.Array) -> jax.Array:
+    """(3, n, *query) sums per output set of the per-rule values x (3, n, n, *query): one
+    contraction with the rule table's one-hot, whose transpose is one contraction too."""
+    flat = x.reshape(x.shape[:3] + (-1,))
+    summed = jnp.einsum("oabj,oabq->ojq", jnp.asarray(onehot, dtype=x.dtype), flat)
+    return summed.reshape(x.shape[:1] + onehot.shape[-1:] + x.shape[3:])
+
+
+def _strengths_term_by_term(rule_support, tnorm, primals, tangents):
     """Each W_j moves with its largest term, equal largest terms sharing alike (as the
     derivative of ``jnp.max`` does, and central differences across that kink): the tangent is
     a masked sum of the terms' tangents, so its transpose (what a gradient runs) is one
@@ -124,6 +141,105 @@ def _supported_strengths_jvp(rule_support, tnorm, primals, tangents):
         slopes.append(slope)
     shape = (3, table.shape[-1]) + zero.shape
     return jnp.stack(values).reshape(shape), jnp.stack(slopes).reshape(shape)
+
+
+@functools.partial(supported_strengths.defjvp, symbolic_zeros=True)
+def _supported_strengths_jvp(rule_support, tnorm, whole, primals, tangents):
+    """Term by term where only the inputs move (the scheduler's input slopes, forward mode),
+    as whole arrays where the system does (a gradient with respect to its leaves)."""
+    if whole:
+        return _strengths_whole(rule_support, tnorm, primals, tangents)
+    return _strengths_term_by_term(rule_support, tnorm, primals, tangents)
+
+
+def _strengths_whole(rule_support, tnorm, primals, tangents):
+    """Each W_j moves with its largest term, equal largest terms sharing alike (as the
+    derivative of ``jnp.max`` does, and central differences across that kink). The terms are
+    laid out as one (3, n, n, *query) array, a rule per element, and each set's tangent is
+    the mean of its tied terms' tangents, summed per set by one contraction with the rule
+    table's one-hot: the tangent and its transpose (what a gradient runs) are a few
+    whole-array operations whatever the rule count, so they compile to a few kernels. The
+    activations move as ``jax.jvp`` of the t-norm says (for min, ties share alike)."""
+    mu_e, mu_ec, rules = primals
+    d_e, d_ec, d_rules = (None if type(t) is SymbolicZero else t for t in tangents)
+    table = np.asarray(rule_support)
+    strengths = supported_strengths(rule_support, tnorm, True, mu_e, mu_ec, rules)
+    if d_e is None and d_ec is None and d_rules is None:
+        return strengths, jnp.zeros_like(strengths)
+    index, onehot = _rule_layout(table)
+    query_ndim = mu_e.ndim - 1
+    outer = lambda a, b: t_norm(tnorm, a[:, None], b[None, :])  # noqa: E731
+    own = lambda w: lead(w[index], 3, query_ndim)  # noqa: E731  (3, n, n, 1.., *lanes)
+    act = outer(mu_e, mu_ec)
+    weight = own(rules)
+    terms = act[None] * weight
+    tied = terms == strengths[index[0], index[3]]
+    slope = jnp.zeros_like(terms)
+    if d_e is not None or d_ec is not None:
+        d_e = jnp.zeros_like(mu_e) if d_e is None else d_e
+        d_ec = jnp.zeros_like(mu_ec) if d_ec is None else d_ec
+        slope = slope + jax.jvp(outer, (mu_e, mu_ec), (d_e, d_ec))[1][None] * weight
+    if d_rules is not None:
+        slope = slope + act[None] * own(d_rules)
+    count = _by_set(onehot, jnp.where(tied, 1.0, 0.0))
+    total = _by_set(onehot, jnp.where(tied, slope, 0.0))
+    return strengths, total / jnp.maximum(count, 1.0)
+
+
+# ---------------------------------------------------------------------------------------
+# The aggregated output set
+
+
+def _clip_slopes(w, grade, d_w, d_mu):
+    """min(w, grade) and its tangent, as ``jnp.minimum``'s derivative gives it (ties share
+    alike); ``d_w`` or ``d_mu`` ``None`` for a zero tangent."""
+    on_w = jnp.where(w < grade, 1.0, jnp.where(w == grade, 0.5, 0.0))
+    parts = []
+    if d_w is not None:
+        parts.append(on_w * d_w)
+    if d_mu is not None:
+        parts.append((1.0 - on_w) * d_mu)
+    clipped = jnp.minimum(w, grade)
+    return clipped, functools.reduce(jnp.add, parts) if parts else jnp.zeros_like(clipped)
+
+
+@functools.partial(clipped_max.defjvp, symbolic_zeros=True)
+def _clipped_max_jvp(whole, primals, tangents):
+    """Each point of the aggregated set moves with its largest clipped set, equal largest
+    sets sharing alike (the derivative of ``jnp.max`` over the sets, as for the set
+    strengths), and a clipped set min(W_j, mu_j) with the smaller of the two (both halves on
+    a tie, as ``jnp.minimum``'s derivative). With ``whole`` (a derivative with respect to
+    the system's leaves) formed over all sets at once, so the tangent and its transpose are
+    a few whole-array operations where a set-by-set form compiles to a few kernels per set
+    and output; otherwise set by set, which forward mode fuses into the primal's kernels."""
+    strengths, mu = primals
+    d_w, d_mu = (None if type(t) is SymbolicZero else t for t in tangents)
+    out = clipped_max(whole, strengths, mu)
+    if d_w is None and d_mu is None:
+        return out, jnp.zeros_like(out)
+    query_ndim = strengths.ndim - 2
+    if not whole:
+        zero = jnp.zeros_like(out[0])
+        slopes = []
+        for o in range(3):
+            pairs = [
+                _clip_slopes(strengths[o, j][None], lead(mu[o, j], 1, query_ndim),
+                             None if d_w is None else d_w[o, j][None],
+                             None if d_mu is None else lead(d_mu[o, j], 1, query_ndim))
+                for j in range(mu.shape[1])
+            ]
+            terms, term_slopes = zip(*pairs, strict=True)
+            slopes.append(_max_sharing_ties(list(terms), [list(term_slopes)], zero)[1][0])
+        return out, jnp.stack(slopes)
+    w = strengths[:, :, None]  # (3, n, 1, *query)
+    shape = mu.shape[:3] + (1,) * (query_ndim - (mu.ndim - 3)) + mu.shape[3:]
+    clipped, slope = _clip_slopes(
+        w, mu.reshape(shape), None if d_w is None else d_w[:, :, None],
+        None if d_mu is None else d_mu.reshape(shape),
+    )
+    tied = clipped == out[:, None]
+    count = jnp.sum(jnp.where(tied, 1.0, 0.0), axis=1)
+    return out, jnp.sum(jnp.where(tied, slope, 0.0), axis=1) / count
 
 
 # ---------------------------------------------------------------------------------------
@@ -182,7 +298,7 @@ def _scheduled_jvp(primals, tangents):
             full = list(leaves)
             for i, v in zip(moving, values, strict=True):
                 full[i] = v
-            return evaluate(*jax.tree_util.tree_unflatten(tree, full))
+            return evaluate(*jax.tree_util.tree_unflatten(tree, full), whole=True)
 
         return jax.jvp(of_moving, [leaves[i] for i in moving], [d_leaves[i] for i in moving])
     if system.defuzz == "exact" and system.family == "triangular" and system.rule_support:

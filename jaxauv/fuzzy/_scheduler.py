@@ -11,14 +11,16 @@ from jaxauv.fuzzy._inference import activations, set_strengths
 from jaxauv.fuzzy._system import FuzzySystem
 
 
-def evaluate(system: FuzzySystem, e: jax.Array, ec: jax.Array) -> jax.Array:
-    """The increments (3, *query) of inputs e, ec of one shape, by ``system.defuzz``."""
+def evaluate(system: FuzzySystem, e: jax.Array, ec: jax.Array, whole: bool = False) -> jax.Array:
+    """The increments (3, *query) of inputs e, ec of one shape, by ``system.defuzz``;
+    ``whole`` forms the set strengths' and the aggregated set's derivatives as whole arrays
+    (for a derivative with respect to the system's leaves; the values are the same)."""
     if system.defuzz == "centre_of_sets":
         return centre_of_sets(system, activations(system, e, ec))
-    strengths = set_strengths(system, e, ec)
+    strengths = set_strengths(system, e, ec, whole)
     if system.defuzz == "exact":
-        return exact_centroid(system, strengths)
-    return discrete_centroid(system, strengths)
+        return exact_centroid(system, strengths, whole)
+    return discrete_centroid(system, strengths, whole)
 
 
 @jax.custom_jvp
