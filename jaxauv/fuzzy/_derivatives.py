@@ -203,43 +203,52 @@ def _clip_slopes(w, grade, d_w, d_mu):
     return clipped, functools.reduce(jnp.add, parts) if parts else jnp.zeros_like(clipped)
 
 
+def _chain_weights(clipped: jax.Array) -> jax.Array:
+    """(3, n, m, *query) weights of each clipped set in the derivative of the chain of maxima
+    max(...max(max(C_0, C_1), C_2)..., C_{n-1}) over axis 1, as autodiff of that chain gives
+    them: at each step the larger operand takes the tangent, a tie halves it between the two."""
+    sets = [clipped[:, j] for j in range(clipped.shape[1])]
+    best = sets[0]
+    takes = [jnp.ones_like(best)]  # the weight each step gives its new operand
+    for c in sets[1:]:
+        takes.append(jnp.where(c > best, 1.0, jnp.where(c == best, 0.5, 0.0)))
+        best = jnp.maximum(best, c)
+    weights, kept = [], jnp.ones_like(best)  # kept: the weight later steps leave the chain
+    for take in reversed(takes):
+        weights.append(take * kept)
+        kept = kept * (1.0 - take)
+    return jnp.stack(weights[::-1], axis=1)
+
+
 @functools.partial(clipped_max.defjvp, symbolic_zeros=True)
 def _clipped_max_jvp(whole, primals, tangents):
-    """Each point of the aggregated set moves with its largest clipped set, equal largest
-    sets sharing alike (the derivative of ``jnp.max`` over the sets, as for the set
-    strengths), and a clipped set min(W_j, mu_j) with the smaller of the two (both halves on
-    a tie, as ``jnp.minimum``'s derivative). With ``whole`` (a derivative with respect to
-    the system's leaves) formed over all sets at once, so the tangent and its transpose are
-    a few whole-array operations where a set-by-set form compiles to a few kernels per set
-    and output; otherwise set by set, which forward mode fuses into the primal's kernels."""
+    """With ``whole`` (a derivative with respect to the system's leaves), the tangent of the
+    aggregated set formed over all sets at once: each clipped set min(W_j, mu_j) moves with
+    the smaller of the two (both halves on a tie, as ``jnp.minimum``'s derivative), weighted
+    as autodiff of the set-by-set chain of maxima weighs it, so that the tangent and its
+    transpose are a few whole-array operations where that autodiff compiles to a few kernels
+    per set and output. Otherwise that autodiff itself, which forward mode fuses into the
+    chain's kernels; the two agree."""
     strengths, mu = primals
+    if not whole:
+        zeros = tuple(jnp.zeros_like(p) if type(t) is SymbolicZero else t
+                      for p, t in zip(primals, tangents, strict=True))
+        return jax.jvp(functools.partial(clipped_max.fun, False), tuple(primals), zeros)
     d_w, d_mu = (None if type(t) is SymbolicZero else t for t in tangents)
-    out = clipped_max(whole, strengths, mu)
+    out = clipped_max(True, strengths, mu)
     if d_w is None and d_mu is None:
         return out, jnp.zeros_like(out)
-    query_ndim = strengths.ndim - 2
-    if not whole:
-        zero = jnp.zeros_like(out[0])
-        slopes = []
-        for o in range(3):
-            pairs = [
-                _clip_slopes(strengths[o, j][None], lead(mu[o, j], 1, query_ndim),
-                             None if d_w is None else d_w[o, j][None],
-                             None if d_mu is None else lead(d_mu[o, j], 1, query_ndim))
-                for j in range(mu.shape[1])
-            ]
-            terms, term_slopes = zip(*pairs, strict=True)
-            slopes.append(_max_sharing_ties(list(terms), [list(term_slopes)], zero)[1][0])
-        return out, jnp.stack(slopes)
     w = strengths[:, :, None]  # (3, n, 1, *query)
-    shape = mu.shape[:3] + (1,) * (query_ndim - (mu.ndim - 3)) + mu.shape[3:]
-    clipped, slope = _clip_slopes(
-        w, mu.reshape(shape), None if d_w is None else d_w[:, :, None],
-        None if d_mu is None else d_mu.reshape(shape),
-    )
-    tied = clipped == out[:, None]
-    count = jnp.sum(jnp.where(tied, 1.0, 0.0), axis=1)
-    return out, jnp.sum(jnp.where(tied, slope, 0.0), axis=1) / count
+    query_ndim = strengths.ndim - 2
+    grade = mu.reshape(mu.shape[:3] + (1,) * (query_ndim - (mu.ndim - 3)) + mu.shape[3:])
+    on_w = jnp.where(w < grade, 1.0, jnp.where(w == grade, 0.5, 0.0))
+    parts = []
+    if d_w is not None:
+        parts.append(on_w * d_w[:, :, None])
+    if d_mu is not None:
+        parts.append((1.0 - on_w) * d_mu.reshape(grade.shape))
+    slope = functools.reduce(jnp.add, parts)
+    return out, jnp.sum(_chain_weights(jnp.minimum(w, grade)) * slope, axis=1)
 
 
 # ---------------------------------------------------------------------------------------
