@@ -361,168 +361,218 @@ def tune_derivative_free(
         raise ValueError(f"targets {targets!r} select nothing to tune")
     check_batch_memory("population x batch_size", population * batch_size, setup.train_base,
                        setup.train_spec)
-    initial_raw = setup.space.encode()
-    trainable, frozen = partition(initial_raw, setup.mask)
-    index = _flat_index(setup.mask)
-    strategy = make_method(method, d, population, float(sigma), setup.key_data)
-    es_state = strategy.init(_to_vector(trainable, index))
-    as_tree = lambda v: {n: x[0] for n, x in _from_vectors(v[None], trainable, index).items()}  # noqa: E731
-
     out_dir = pathlib.Path(out) if out is not None else None
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         outputs.remove_temporaries(out_dir, (CHECKPOINT_FILE, LOG_FILE))
-    path = out_dir / CHECKPOINT_FILE if out_dir is not None else None
-    state = {"step": 0, "best_step": 0, "best_validation": math.inf, "log": [], "elapsed": 0.0}
-    best = as_tree(strategy.point(es_state))
-    validation_before = validation_best = None
-    fingerprint = setup.fingerprint() | {
-        "method": method, "population": population, "sigma": float(sigma),
-        "batch_size": batch_size, "validation_every": validation_every,
-        "method_settings": strategy.settings(),
-    }
-    if resume and path is not None and path.exists():
+    strategy = make_method(method, d, population, float(sigma), setup.key_data)
+    run = _SearchRun(setup, strategy, method=method, generations=generations,
+                     population=population, sigma=float(sigma), batch_size=batch_size,
+                     validation_every=validation_every, out_dir=out_dir, callback=callback)
+    if resume and run.path is not None and run.path.exists():
+        run.restore(validation_size)
+    run.start(_progress(progress, generations, batch_size, objective))
+    if run.state["step"] == 0 and not run.state["log"]:
+        run.first_validation()
+    for g in range(run.state["step"], generations):
+        run.generation(g)
+    return run.result()
+
+
+class _SearchRun:
+    """The state of one ``tune_derivative_free`` call as it runs: the method's state, the best
+    point so far, the log and checkpoint state, and this session's timings (without
+    compilation)."""
+
+    def __init__(self, setup, strategy, *, method: str, generations: int, population: int,
+                 sigma: float, batch_size: int, validation_every: int,
+                 out_dir: pathlib.Path | None, callback: Callable[[dict], None] | None) -> None:
+        self.setup, self.objective, self.strategy, self.method = (setup, setup.objective,
+                                                                  strategy, method)
+        self.generations, self.population, self.batch_size = generations, population, batch_size
+        self.validation_every, self.out_dir, self.callback = validation_every, out_dir, callback
+        self.runs = population * batch_size  # per generation
+        self.initial_raw = setup.space.encode()
+        self.trainable, self.frozen = partition(self.initial_raw, setup.mask)
+        self.index = _flat_index(setup.mask)
+        self.es_state = strategy.init(_to_vector(self.trainable, self.index))
+        self.state = {"step": 0, "best_step": 0, "best_validation": math.inf, "log": [],
+                      "elapsed": 0.0}
+        self.best = self.as_tree(strategy.point(self.es_state))
+        self.validation_before = self.validation_best = None
+        self.path = out_dir / CHECKPOINT_FILE if out_dir is not None else None
+        self.fingerprint = setup.fingerprint() | {
+            "method": method, "population": population, "sigma": sigma,
+            "batch_size": batch_size, "validation_every": validation_every,
+            "method_settings": strategy.settings(),
+        }
+        self.timing = {"steps": 0, "step_s": 0.0, "validations": 0, "validation_s": 0.0}
+
+    def as_tree(self, vector: np.ndarray) -> dict:
+        """The tuned entries' tree of one vector (d,)."""
+        return {n: x[0] for n, x in _from_vectors(vector[None], self.trainable,
+                                                    self.index).items()}
+
+    def restore(self, validation_size: int) -> None:
+        """Continue from the checkpoint at ``self.path`` (of this same setup and method)."""
+        path = self.path
         template_val = _validation_template(validation_size)
         meta = ckpt.read_meta(path)
-        check_fingerprint(meta["fingerprint"], fingerprint, path)
+        check_fingerprint(meta["fingerprint"], self.fingerprint, path)
         trees, meta = ckpt.load(path, {
-            "strategy": es_state, "best": best,
+            "strategy": self.es_state, "best": self.best,
             "validation_before": template_val, "validation_best": template_val,
         }, finite=("best",))
-        state = _checked_state(meta["state"], path)
-        if generations < state["step"]:
+        self.state = _checked_state(meta["state"], path)
+        if self.generations < self.state["step"]:
             raise ValueError(
-                f"generations is {generations}, but {path} is at generation {state['step']}; "
-                f"expected generations >= {state['step']} (a resumed run continues from its "
-                "checkpoint; it cannot go back)")
-        es_state, best = _numpy(trees["strategy"]), trees["best"]
-        if isinstance(strategy, CSA):
-            strategy.restore_rng(meta.get("rng"), path)
-        validation_before = {k: np.asarray(v) for k, v in trees["validation_before"].items()}
-        validation_best = {k: np.asarray(v) for k, v in trees["validation_best"].items()}
+                f"generations is {self.generations}, but {path} is at generation "
+                f"{self.state['step']}; expected generations >= {self.state['step']} (a resumed "
+                "run continues from its checkpoint; it cannot go back)")
+        self.es_state, self.best = _numpy(trees["strategy"]), trees["best"]
+        if isinstance(self.strategy, CSA):
+            self.strategy.restore_rng(meta.get("rng"), path)
+        self.validation_before = {k: np.asarray(v) for k, v in trees["validation_before"].items()}
+        self.validation_best = {k: np.asarray(v) for k, v in trees["validation_best"].items()}
 
-    report = _progress(progress, generations, batch_size, objective)
-    started = time.perf_counter() - state["elapsed"]
-    timing = {"steps": 0, "step_s": 0.0, "validations": 0, "validation_s": 0.0}
-    runs = population * batch_size  # per generation
-    if state["step"] > 0:
-        _note(report, f"resuming from generation {state['step']} of {path} (best validation "
-                      f"{significant(state['best_validation'], 4)} at generation "
-                      f"{state['best_step']}); running to generation {generations}")
+    def start(self, report) -> None:
+        """Start the clock (counting a resumed run's earlier time) and the progress report."""
+        self.report = report
+        self.started = time.perf_counter() - self.state["elapsed"]
+        if self.state["step"] > 0:
+            _note(report, f"resuming from generation {self.state['step']} of {self.path} (best "
+                          f"validation {significant(self.state['best_validation'], 4)} at "
+                          f"generation {self.state['best_step']}); running to generation "
+                          f"{self.generations}")
 
-    def save() -> None:
-        if out_dir is None:
+    def save(self) -> None:
+        if self.out_dir is None:
             return
-        state["elapsed"] = time.perf_counter() - started
-        meta = {"fingerprint": fingerprint, "state": state}
-        if isinstance(strategy, CSA):
-            meta["rng"] = strategy.rng_state()
-        ckpt.save(path, {
-            "strategy": es_state, "best": best,
-            "validation_before": _fields(validation_before),
-            "validation_best": _fields(validation_best),
+        self.state["elapsed"] = time.perf_counter() - self.started
+        meta = {"fingerprint": self.fingerprint, "state": self.state}
+        if isinstance(self.strategy, CSA):
+            meta["rng"] = self.strategy.rng_state()
+        ckpt.save(self.path, {
+            "strategy": self.es_state, "best": self.best,
+            "validation_before": _fields(self.validation_before),
+            "validation_best": _fields(self.validation_best),
         }, meta)
-        write_log(out_dir / LOG_FILE, state["log"], DF_LOG_FIELDS)
+        write_log(self.out_dir / LOG_FILE, self.state["log"], DF_LOG_FIELDS)
 
-    def remaining(step: int) -> float:
+    def remaining(self, step: int) -> float:
+        """Seconds left after ``step``: its mean generation and validation times, to come."""
+        timing = self.timing
         if not timing["steps"]:
             return math.nan
         per_validation = timing["validation_s"] / max(timing["validations"], 1)
-        return ((generations - step) * timing["step_s"] / timing["steps"]
-                + _validations(step, generations, validation_every) * per_validation)
+        return ((self.generations - step) * timing["step_s"] / timing["steps"]
+                + _validations(step, self.generations, self.validation_every) * per_validation)
 
-    def record(row: dict) -> None:
-        row["elapsed_s"] = time.perf_counter() - started
-        state["log"].append(row)
-        if report is not None:
+    def record(self, row: dict) -> None:
+        row["elapsed_s"] = time.perf_counter() - self.started
+        self.state["log"].append(row)
+        if self.report is not None:
+            timing = self.timing
             per = timing["step_s"] / timing["steps"] if timing["steps"] else math.nan
-            report(row, (state["best_step"], state["best_validation"]), per,
-                   runs / per if per > 0 else math.nan, remaining(row["step"]))
-        if callback is not None:
-            callback(row)
+            self.report(row, (self.state["best_step"], self.state["best_validation"]), per,
+                        self.runs / per if per > 0 else math.nan, self.remaining(row["step"]))
+        if self.callback is not None:
+            self.callback(row)
 
-    def validate_now(row: dict) -> float:
+    def validate_now(self, row: dict) -> float:
         """Validate the method's current point; returns the seconds spent compiling."""
-        nonlocal best, validation_before, validation_best
         begin = time.perf_counter()
-        current = as_tree(strategy.point(es_state))
+        current = self.as_tree(self.strategy.point(self.es_state))
         with CompileTimer() as compiling:
-            results = validate(setup, current, frozen)
-        timing["validations"] += 1
-        timing["validation_s"] += time.perf_counter() - begin - compiling.seconds
-        row.update(validation_row(results, objective))
-        if validation_before is None:
-            validation_before = results
-        if row["val_loss"] < state["best_validation"]:
-            state["best_validation"], state["best_step"] = row["val_loss"], row["step"]
-            best, validation_best = current, results
+            results = validate(self.setup, current, self.frozen)
+        self.timing["validations"] += 1
+        self.timing["validation_s"] += time.perf_counter() - begin - compiling.seconds
+        row.update(validation_row(results, self.objective))
+        if self.validation_before is None:
+            self.validation_before = results
+        if row["val_loss"] < self.state["best_validation"]:
+            self.state["best_validation"], self.state["best_step"] = row["val_loss"], row["step"]
+            self.best, self.validation_best = current, results
         return compiling.seconds
 
-    if state["step"] == 0 and not state["log"]:
-        row = {"step": 0, "realisation_runs": 0, "sigma": strategy.step_size(es_state)}
-        _note(report, f"compiling the validation ({validation_size} realisations of "
-                      f"{setup.validation_base.n_samples} samples) ...")
-        row["compile_s"] = validate_now(row)
-        record(row)
-        save()
+    def first_validation(self) -> None:
+        """Generation 0: validate the initial point, log and checkpoint it."""
+        row = {"step": 0, "realisation_runs": 0,
+               "sigma": self.strategy.step_size(self.es_state)}
+        n_val = int(self.setup.validation_batch.initial_state.shape[0])
+        _note(self.report, f"compiling the validation ({n_val} realisations of "
+                           f"{self.setup.validation_base.n_samples} samples) ...")
+        row["compile_s"] = self.validate_now(row)
+        self.record(row)
+        self.save()
 
-    for g in range(state["step"], generations):
+    def generation(self, g: int) -> None:
+        """Generation g + 1 on training batch g; validate and checkpoint when it is due."""
+        setup, strategy, batch_size, timing = (self.setup, self.strategy, self.batch_size,
+                                               self.timing)
         first = timing["steps"] == 0
         if first:
-            _note(report, f"compiling the {method} generation ({population} candidates x "
-                          f"{batch_size} realisations of {setup.train_base.n_samples} "
-                          "samples) ...")
+            _note(self.report, f"compiling the {self.method} generation ({self.population} "
+                               f"candidates x {batch_size} realisations of "
+                               f"{setup.train_base.n_samples} samples) ...")
         begin = time.perf_counter()
         with CompileTimer() as compiling:
-            candidates, asked, aux = strategy.ask(es_state, g)
+            candidates, asked, aux = strategy.ask(self.es_state, g)
             batch = setup.train_batch(g * batch_size, batch_size)
             losses, member_losses, bad = population_losses(
-                _from_vectors(candidates, trainable, index), frozen, setup.mask, setup.space,
-                batch, objective)
+                _from_vectors(candidates, self.trainable, self.index), self.frozen, setup.mask,
+                setup.space, batch, self.objective)
             losses, bad = np.asarray(losses), np.asarray(bad)
-            es_state = strategy.tell(asked, candidates, aux, losses, g)
+            self.es_state = strategy.tell(asked, candidates, aux, losses, g)
             i = int(np.argsort(losses, kind="stable")[0])
             row = {
                 "step": g + 1,
                 "train_loss": float(losses[i]),
-                "train_penalty": penalty_part(np.asarray(member_losses)[i], bad[i], objective),
+                "train_penalty": penalty_part(np.asarray(member_losses)[i], bad[i],
+                                              self.objective),
                 "train_failures": int(bad[i].sum()),
-                "realisation_runs": (g + 1) * runs,
-                "sigma": strategy.step_size(es_state),
+                "realisation_runs": (g + 1) * self.runs,
+                "sigma": strategy.step_size(self.es_state),
                 "population_loss": float(np.mean(losses)),
             }
         row["step_s"] = time.perf_counter() - begin - compiling.seconds
         row["compile_s"] = compiling.seconds
         timing["steps"] += 1
         timing["step_s"] += row["step_s"]
-        state["step"] = g + 1
-        validating = (g + 1) % validation_every == 0 or g + 1 == generations
+        self.state["step"] = g + 1
+        validating = (g + 1) % self.validation_every == 0 or g + 1 == self.generations
         if validating:
-            row["compile_s"] += validate_now(row)
+            row["compile_s"] += self.validate_now(row)
         if first:
-            rate = significant(runs / row["step_s"]) if row["step_s"] > 0 else "-"
-            text = (f"{method} generation compiled in {compiling.seconds:.1f} s; a "
-                    f"generation takes {significant(row['step_s'])} s ({rate} runs/s)")
-            if g + 1 < generations:
-                text += (f": estimated {duration(remaining(g + 1))} for the "
-                         f"{generations - g - 1} generations left")
-            _note(report, text)
-        record(row)
+            self._note_first_generation(g, compiling.seconds, row["step_s"])
+        self.record(row)
         if validating:
-            save()
+            self.save()
 
-    return TuneResult(
-        setup=setup,
-        initial_raw=initial_raw,
-        best_raw=combine(best, frozen, setup.mask),
-        final_raw=combine(as_tree(strategy.point(es_state)), frozen, setup.mask),
-        best_step=state["best_step"],
-        best_validation=state["best_validation"],
-        log=state["log"],
-        validation_before=validation_before,
-        validation_best=validation_best,
-        method=method,
-    )
+    def _note_first_generation(self, g: int, compile_s: float, step_s: float) -> None:
+        rate = significant(self.runs / step_s) if step_s > 0 else "-"
+        text = (f"{self.method} generation compiled in {compile_s:.1f} s; a generation takes "
+                f"{significant(step_s)} s ({rate} runs/s)")
+        if g + 1 < self.generations:
+            text += (f": estimated {duration(self.remaining(g + 1))} for the "
+                     f"{self.generations - g - 1} generations left")
+        _note(self.report, text)
+
+    def result(self) -> TuneResult:
+        mask, state = self.setup.mask, self.state
+        return TuneResult(
+            setup=self.setup,
+            initial_raw=self.initial_raw,
+            best_raw=combine(self.best, self.frozen, mask),
+            final_raw=combine(self.as_tree(self.strategy.point(self.es_state)), self.frozen,
+                              mask),
+            best_step=state["best_step"],
+            best_validation=state["best_validation"],
+            log=state["log"],
+            validation_before=self.validation_before,
+            validation_best=self.validation_best,
+            method=self.method,
+        )
 
 
 def evolution_strategy(
