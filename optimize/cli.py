@@ -75,6 +75,10 @@ def register(subparsers) -> None:
     p.add_argument("--steps", type=int, default=100, metavar="N",
                    help="optimizer steps, or generations of a derivative-free --method "
                    "(0: validate the input only)")
+    p.add_argument("--time-budget", type=float, metavar="S",
+                   help="stop at the first step (generation) past S seconds of tuning: steps' "
+                   "time without compilation or validation, a resumed run's earlier time "
+                   "counted; --steps still caps it (default: no limit)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
     p.add_argument("--resume", action="store_true",
                    help="continue the run checkpointed in DIR (same settings; --steps may grow)")
@@ -176,7 +180,7 @@ def _check_arguments(args: argparse.Namespace) -> None:
     if args.method == "openes" and args.population % 2:
         raise CommandError(f"--population is {args.population}; expected an even number for "
                            "--method openes (its candidates come in mirrored pairs)")
-    for name in ("lr", "sigma", "train_duration", "validation_duration"):
+    for name in ("lr", "sigma", "train_duration", "validation_duration", "time_budget"):
         value = getattr(args, name)
         if value is not None and not (math.isfinite(value) and value > 0):
             flag = "--" + name.replace("_", "-")
@@ -251,6 +255,7 @@ def _run_tuner(args, scenario, montecarlo, seed, defuzz, out, output_failure):
             train_duration=args.train_duration, validation_duration=args.validation_duration,
             validation_size=args.validation_size, validation_every=args.validate_every,
             defuzz=defuzz, rules=args.rules, out=out, resume=args.resume, progress=True,
+            time_budget=args.time_budget,
         )
         if args.method == "gradient":
             return optimize.tune(
@@ -309,6 +314,9 @@ def _tune_and_write(args, config, scenario, out, run_outputs, output_failure) ->
         "tuned_entries": optimize.targets.count(result.setup.mask),
         "method": args.method,
         "steps": args.steps,
+        "steps_run": result.log[-1]["step"],
+        "time_budget": args.time_budget,
+        "tuning_seconds": result.history[-1]["elapsed_s"] if result.history else None,
         "batch": args.batch,
         "best_step": result.best_step,
         "improved": improved,

@@ -56,6 +56,7 @@ from optimize.training import (
     LOG_FILE,
     MAX_STEPS,
     TuneResult,
+    TuningClock,
     _check_counts,
     _checked_state,
     _fields,
@@ -65,6 +66,7 @@ from optimize.training import (
     _validations,
     check_batch_memory,
     check_fingerprint,
+    check_time_budget,
     make_setup,
     penalty_part,
     stream_key,
@@ -317,14 +319,16 @@ def tune_derivative_free(
     resume: bool = False,
     progress: bool | Callable | None = None,
     callback: Callable[[dict], None] | None = None,
+    time_budget: float | None = None,
 ) -> TuneResult:
     """Tune ``targets`` of ``scenario`` with a derivative-free ``method``.
 
     Args:
         scenario, targets, objective, key, uncertainty, validation_uncertainty,
         train_duration, validation_duration, validation_size, defuzz, rules, out, resume,
-        progress, callback: as ``tune``'s (same streams: the same key gives the same training
-            batches and validation realisations).
+        progress, callback, time_budget: as ``tune``'s (same streams: the same key gives the
+            same training batches and validation realisations; the budget counts generations'
+            seconds without compilation or validation).
         method: one of ``METHODS``: ``"csa"``, ``"random"``, ``"cmaes"``, ``"sep_cmaes"``,
             ``"snes"``, ``"openes"`` (the last four need evosax).
         generations: generations to run (a resumed run may ask for more).
@@ -347,6 +351,7 @@ def tune_derivative_free(
     _check_counts(generations=(generations, 0, MAX_STEPS), batch_size=(batch_size, 1, MAX_N),
                   validation_every=(validation_every, 1, MAX_STEPS))
     _check_method(method, population, sigma)
+    check_time_budget(time_budget)
     if method in EVOSAX_METHODS:
         import_evosax(method)  # before anything is compiled
     objective = objective if objective is not None else Objective()
@@ -368,13 +373,16 @@ def tune_derivative_free(
     strategy = make_method(method, d, population, float(sigma), setup.key_data)
     run = _SearchRun(setup, strategy, method=method, generations=generations,
                      population=population, sigma=float(sigma), batch_size=batch_size,
-                     validation_every=validation_every, out_dir=out_dir, callback=callback)
+                     validation_every=validation_every, out_dir=out_dir, callback=callback,
+                     time_budget=time_budget)
     if resume and run.path is not None and run.path.exists():
         run.restore(validation_size)
     run.start(_progress(progress, generations, batch_size, objective))
     if run.state["step"] == 0 and not run.state["log"]:
         run.first_validation()
     for g in range(run.state["step"], generations):
+        if run.clock.spent():
+            break
         run.generation(g)
     return run.result()
 
@@ -386,7 +394,8 @@ class _SearchRun:
 
     def __init__(self, setup, strategy, *, method: str, generations: int, population: int,
                  sigma: float, batch_size: int, validation_every: int,
-                 out_dir: pathlib.Path | None, callback: Callable[[dict], None] | None) -> None:
+                 out_dir: pathlib.Path | None, callback: Callable[[dict], None] | None,
+                 time_budget: float | None = None) -> None:
         self.setup, self.objective, self.strategy, self.method = (setup, setup.objective,
                                                                   strategy, method)
         self.generations, self.population, self.batch_size = generations, population, batch_size
@@ -407,6 +416,7 @@ class _SearchRun:
             "method_settings": strategy.settings(),
         }
         self.timing = {"steps": 0, "step_s": 0.0, "validations": 0, "validation_s": 0.0}
+        self.clock = TuningClock(time_budget)
 
     def as_tree(self, vector: np.ndarray) -> dict:
         """The tuned entries' tree of one vector (d,)."""
@@ -422,8 +432,10 @@ class _SearchRun:
         trees, meta = ckpt.load(path, {
             "strategy": self.es_state, "best": self.best,
             "validation_before": template_val, "validation_best": template_val,
+            "history_best": self.clock.templates(meta, self.best),
         }, finite=("best",))
         self.state = _checked_state(meta["state"], path)
+        self.clock.restore(meta, trees["history_best"], self.state["log"], path)
         if self.generations < self.state["step"]:
             raise ValueError(
                 f"generations is {self.generations}, but {path} is at generation "
@@ -449,13 +461,15 @@ class _SearchRun:
         if self.out_dir is None:
             return
         self.state["elapsed"] = time.perf_counter() - self.started
-        meta = {"fingerprint": self.fingerprint, "state": self.state}
+        meta = {"fingerprint": self.fingerprint, "state": self.state,
+                "clock": self.clock.meta()}
         if isinstance(self.strategy, CSA):
             meta["rng"] = self.strategy.rng_state()
         ckpt.save(self.path, {
             "strategy": self.es_state, "best": self.best,
             "validation_before": _fields(self.validation_before),
             "validation_best": _fields(self.validation_best),
+            "history_best": self.clock.bests,
         }, meta)
         write_log(self.out_dir / LOG_FILE, self.state["log"], DF_LOG_FIELDS)
 
@@ -493,6 +507,7 @@ class _SearchRun:
         if row["val_loss"] < self.state["best_validation"]:
             self.state["best_validation"], self.state["best_step"] = row["val_loss"], row["step"]
             self.best, self.validation_best = current, results
+        self.clock.validated(row, self.state, self.best)
         return compiling.seconds
 
     def first_validation(self) -> None:
@@ -539,8 +554,10 @@ class _SearchRun:
         row["compile_s"] = compiling.seconds
         timing["steps"] += 1
         timing["step_s"] += row["step_s"]
+        self.clock.add(row["step_s"])
         self.state["step"] = g + 1
-        validating = (g + 1) % self.validation_every == 0 or g + 1 == self.generations
+        validating = ((g + 1) % self.validation_every == 0 or g + 1 == self.generations
+                      or self.clock.spent())
         if validating:
             row["compile_s"] += self.validate_now(row)
         if first:
@@ -572,6 +589,7 @@ class _SearchRun:
             validation_before=self.validation_before,
             validation_best=self.validation_best,
             method=self.method,
+            history=self.clock.entries(lambda best: combine(best, self.frozen, mask)),
         )
 
 

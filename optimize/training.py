@@ -12,6 +12,10 @@ Every ``validation_every`` steps (and before the first) the validation objective
 parameters, optimizer state, best parameters, key and log are written atomically to
 ``out/checkpoint.npz`` (and ``out/log.csv``), so a killed run loses at most
 ``validation_every`` steps.
+
+A ``time_budget`` stops a run by its tuning clock (``TuningClock``: the steps' seconds without
+compilation or validation, continued by a resumed run), and every validation adds the best so
+far to the result's ``history``, so tuners can be compared at equal time.
 """
 
 from __future__ import annotations
@@ -72,6 +76,8 @@ LOG_FIELDS = (
 VALIDATION_FIELDS = ("loss", "bad", "mse", "mae", "control_effort")  # per member, (N,)
 MAX_STEPS = 10_000_000  # optimizer steps of one run
 MAX_BATCH_BYTES = 16 << 30  # device memory of one batch of realisations run at once
+HISTORY_FIELDS = ("elapsed_s", "step", "realisation_runs", "val_loss", "best_validation",
+                  "best_step")  # and best_raw, the parameters of that best
 
 
 def _validation_template(n: int) -> dict:
@@ -320,6 +326,84 @@ def validation_row(results: Mapping[str, np.ndarray], objective: Objective | Non
     }
 
 
+def check_time_budget(time_budget) -> None:
+    """``time_budget`` is ``None`` or a finite number of seconds > 0, else ``ValueError``."""
+    if time_budget is None:
+        return
+    if isinstance(time_budget, bool) or not (
+        isinstance(time_budget, (int, float, np.number)) and math.isfinite(time_budget)
+        and time_budget > 0
+    ):
+        raise ValueError(f"time_budget is {time_budget!r}; expected seconds of tuning > 0 "
+                         "(or None for no limit)")
+
+
+class TuningClock:
+    """A run's tuning clock, its time budget and its best-so-far history.
+
+    The clock counts the seconds spent in steps (or generations) without compilation or
+    validation, so runs of different tuners are compared at equal time spent improving; a
+    resumed run continues it from the checkpoint. ``spent()`` is true once the clock has
+    reached ``time_budget`` (never when it is ``None``). Each validation appends an entry
+    (``HISTORY_FIELDS``) and the best parameters then.
+    """
+
+    def __init__(self, time_budget: float | None) -> None:
+        check_time_budget(time_budget)
+        self.time_budget = time_budget
+        self.seconds = 0.0
+        self.history: list[dict] = []
+        self.bests: list = []
+
+    def spent(self) -> bool:
+        return self.time_budget is not None and self.seconds >= self.time_budget
+
+    def add(self, seconds: float) -> None:
+        self.seconds += max(seconds, 0.0)
+
+    def validated(self, row: dict, state: dict, best) -> None:
+        """Record the validation of ``row`` and the best so far (``state``, ``best``)."""
+        self.history.append({
+            "elapsed_s": self.seconds, "step": row["step"],
+            "realisation_runs": row["realisation_runs"], "val_loss": row["val_loss"],
+            "best_validation": state["best_validation"], "best_step": state["best_step"],
+        })
+        self.bests.append(best)
+
+    def meta(self) -> dict:
+        """The checkpoint's record of the clock (the bests are saved as arrays beside it)."""
+        return {"tuning_s": self.seconds, "history": self.history}
+
+    def templates(self, meta: dict, best) -> list:
+        """The arrays' templates of the bests a checkpoint's ``meta`` holds."""
+        stored = meta.get("clock")
+        history = stored.get("history") if isinstance(stored, dict) else None
+        return [best] * len(history) if isinstance(history, list) else []
+
+    def restore(self, meta: dict, bests: list, log: list, path) -> None:
+        """Continue the clock and history of a checkpoint; one written without them (by an
+        earlier version) continues from its log's step times with an empty history."""
+        stored = meta.get("clock")
+        if stored is None:
+            self.seconds = float(sum(r.get("step_s") or 0.0 for r in log))
+            return
+        seconds = stored.get("tuning_s") if isinstance(stored, dict) else None
+        history = stored.get("history") if isinstance(stored, dict) else None
+        if (not isinstance(seconds, (int, float)) or isinstance(seconds, bool)
+                or not math.isfinite(seconds) or seconds < 0
+                or not isinstance(history, list)
+                or not all(isinstance(e, dict) and set(e) == set(HISTORY_FIELDS)
+                           for e in history)):
+            raise ckpt.CheckpointError(f"{path}: its clock is {_shown(stored)}; expected "
+                                       f"tuning_s >= 0 and a history of {HISTORY_FIELDS}")
+        self.seconds, self.history, self.bests = float(seconds), history, list(bests)
+
+    def entries(self, raw_of) -> list[dict]:
+        """The history for ``TuneResult``: each entry with ``best_raw = raw_of(best)``."""
+        return [e | {"best_raw": raw_of(b)} for e, b in zip(self.history, self.bests,
+                                                             strict=True)]
+
+
 # --------------------------------------------------------------------------------------------
 # Results
 
@@ -332,6 +416,13 @@ class TuneResult:
     ``final_raw`` those after the last step; ``log`` one dict per row of ``log.csv``;
     ``validation_before`` / ``validation_best`` the per-member validation results (arrays of
     ``VALIDATION_FIELDS``) of the initial and the best parameters.
+
+    ``history`` has one dict per validation (``HISTORY_FIELDS``): ``elapsed_s``, the tuning
+    clock then (seconds spent in steps or generations, compilation and validation excluded,
+    a resumed run's earlier time included), ``step``, ``realisation_runs``, ``val_loss``, and
+    the best so far: ``best_validation``, ``best_step`` and ``best_raw`` (the raw parameters
+    of that best). It is what an equal-wall-time comparison of tuners reads: the best values
+    a run had after t seconds of tuning.
     """
 
     setup: Setup
@@ -344,6 +435,7 @@ class TuneResult:
     validation_before: dict
     validation_best: dict
     method: str = "gradient"
+    history: list = dataclasses.field(default_factory=list)
 
     def values(self, which: str = "best") -> dict[str, np.ndarray]:
         """The tuned leaves' values (constrained, as in a scenario), of ``best``, ``final`` or
@@ -467,6 +559,7 @@ def tune(
     resume: bool = False,
     progress: bool | Callable | None = None,
     callback: Callable[[dict], None] | None = None,
+    time_budget: float | None = None,
 ) -> TuneResult:
     """Tune the ``targets`` of ``scenario`` by gradient descent on ``objective``.
 
@@ -500,9 +593,14 @@ def tune(
         resume: continue from ``out/checkpoint.npz`` if it exists.
         progress: ``True`` for a progress line on stderr, or a callable like ``ProgressLine``.
         callback: called with each log row after it is made (e.g. to stop a run).
+        time_budget: seconds of tuning (steps without compilation or validation, a resumed
+            run's earlier ones included; ``TuningClock``): the run stops at the first step
+            that ends past it, validated there, or at ``steps``, whichever comes first.
+            ``None``: no limit. A resumed run may change it.
 
     Returns:
-        A ``TuneResult``; ``result.values()`` are the best-validation tuned values.
+        A ``TuneResult``; ``result.values()`` are the best-validation tuned values and
+        ``result.history`` the best so far at each validation, against the tuning clock.
 
     Raises:
         ValueError: bad targets, durations or sizes, or a checkpoint from a different setup.
@@ -511,6 +609,7 @@ def tune(
                   validation_every=(validation_every, 1, MAX_STEPS))
     if segment is not None:
         _check_counts(segment=(segment, 1, MAX_SAMPLES))
+    check_time_budget(time_budget)
     objective = objective if objective is not None else Objective()
     optimizer = optimizer if optimizer is not None else default_optimizer()
     setup = make_setup(
@@ -528,13 +627,15 @@ def tune(
         outputs.remove_temporaries(out_dir, (CHECKPOINT_FILE, LOG_FILE))  # of a killed write
     run = _TuneRun(setup, optimizer, steps=steps, batch_size=batch_size,
                    validation_every=validation_every, segment=segment, out_dir=out_dir,
-                   callback=callback)
+                   callback=callback, time_budget=time_budget)
     if resume and run.path is not None and run.path.exists():
         run.restore(validation_size)
     run.start(_progress(progress, steps, batch_size, objective))
     if run.state["step"] == 0 and not run.state["log"]:
         run.first_validation()
     for t in range(run.state["step"], steps):
+        if run.clock.spent():
+            break
         run.train_step(t, checkpoint)
     return run.result()
 
@@ -545,7 +646,8 @@ class _TuneRun:
 
     def __init__(self, setup: Setup, optimizer, *, steps: int, batch_size: int,
                  validation_every: int, segment: int | None, out_dir: pathlib.Path | None,
-                 callback: Callable[[dict], None] | None) -> None:
+                 callback: Callable[[dict], None] | None,
+                 time_budget: float | None = None) -> None:
         self.setup, self.objective = setup, setup.objective
         self.steps, self.batch_size, self.validation_every = steps, batch_size, validation_every
         self.segment, self.out_dir, self.callback = segment, out_dir, callback
@@ -563,6 +665,7 @@ class _TuneRun:
             "batch_size": batch_size, "validation_every": validation_every, "segment": segment,
         }
         self.timing = {"steps": 0, "step_s": 0.0, "validations": 0, "validation_s": 0.0}
+        self.clock = TuningClock(time_budget)
 
     def restore(self, validation_size: int) -> None:
         """Continue from the checkpoint at ``self.path`` (of this same setup)."""
@@ -573,8 +676,10 @@ class _TuneRun:
         trees, meta = ckpt.load(path, {
             "trainable": self.trainable, "opt_state": self.opt_state, "best": self.trainable,
             "validation_before": template_val, "validation_best": template_val,
+            "history_best": self.clock.templates(meta, self.trainable),
         }, finite=("trainable", "opt_state", "best"))
         self.state = _checked_state(meta["state"], path)
+        self.clock.restore(meta, trees["history_best"], self.state["log"], path)
         if self.steps < self.state["step"]:
             raise ValueError(
                 f"steps is {self.steps}, but {path} is at step {self.state['step']}; expected "
@@ -603,7 +708,8 @@ class _TuneRun:
             "trainable": self.trainable, "opt_state": self.opt_state, "best": self.best,
             "validation_before": _fields(self.validation_before),
             "validation_best": _fields(self.validation_best),
-        }, {"fingerprint": self.fingerprint, "state": self.state})
+            "history_best": self.clock.bests,
+        }, {"fingerprint": self.fingerprint, "state": self.state, "clock": self.clock.meta()})
         write_log(self.out_dir / LOG_FILE, self.state["log"])
 
     def remaining(self, step: int) -> float:
@@ -641,6 +747,7 @@ class _TuneRun:
         if row["val_loss"] < self.state["best_validation"]:
             self.state["best_validation"], self.state["best_step"] = row["val_loss"], row["step"]
             self.best, self.validation_best = self.trainable, results
+        self.clock.validated(row, self.state, self.best)
         return compiling.seconds
 
     def first_validation(self) -> None:
@@ -682,8 +789,10 @@ class _TuneRun:
         row["compile_s"] = compiling.seconds
         timing["steps"] += 1
         timing["step_s"] += row["step_s"]
+        self.clock.add(row["step_s"])
         self.state["step"] = t + 1
-        validating = (t + 1) % self.validation_every == 0 or t + 1 == self.steps
+        validating = ((t + 1) % self.validation_every == 0 or t + 1 == self.steps
+                      or self.clock.spent())
         if validating:
             row["compile_s"] += self.validate_now(row)
         if first:
@@ -711,6 +820,7 @@ class _TuneRun:
             best_step=state["best_step"], best_validation=state["best_validation"],
             log=state["log"], validation_before=self.validation_before,
             validation_best=self.validation_best,
+            history=self.clock.entries(lambda best: combine(best, self.frozen, mask)),
         )
 
 
