@@ -1,0 +1,413 @@
+"""Study: the gradient against derivative-free tuners at equal wall time (docs/tuning.md).
+
+For each example (tanh, ellipse) x target set ((a) gains, (b) + scales and membership,
+(c) + rules) x seed x method (the gradient and every one of optimize.METHODS), one tuning run
+with the same ``time_budget`` (seconds of steps or generations, compilation and validation
+excluded: optimize.training.TuningClock), the same training batches (B realisations per
+gradient step and per generation, shared by a generation's candidates), the same validation
+realisations (per seed) and the same held-out test realisations (one set for every run). The
+best-validation values a run had at a few fractions of the budget (its ``history``) are
+evaluated on the test set: test MSE and failures against tuning time, median and spread (min,
+max) over the seeds. Then the objective's tail: the gradient tuned on the mean MSE against the
+gradient tuned on the CVaR (the mean of the worst 10 % of a batch), both judged on the same
+test realisations by the mean MSE and by the mean of the worst 10 %.
+
+    python experiments/compare_methods.py                      # the full configuration
+    python experiments/compare_methods.py --quick --out /tmp/compare   # smoke run, ~2 min
+    python experiments/compare_methods.py --examples tanh --targets a,c --seeds 3 \\
+        --budget 30 --test-size 128 --out experiments/results/compare   # a reduced run
+
+The examples, target sets, objective, defuzzifier, training uncertainty, learning rate and the
+test stream are tune_paper.py's (imported from it). Each derivative-free method runs with
+the population and initial step size of DF_SETTINGS (the command line's defaults, a stated
+choice, not a sweep: tune_paper.py --methods sweeps them). Writes results.json, table.md and
+test_mse_vs_time.png into the output directory, each atomically, after every run (so an
+interrupted study leaves what it finished).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import pathlib
+import platform
+import subprocess
+import sys
+import time
+
+import numpy as np
+import tune_paper  # sets float64 before jax is used
+
+import optimize
+from jaxauv import outputs
+from jaxauv.plots import figure
+from jaxauv.scenario import paper_scenario
+from jaxauv.uncertainty import default_uncertainty
+from optimize.training import MAX_STEPS, TEST_STREAM, prepare_scenario, stream_key
+
+METHODS = ("gradient", *optimize.METHODS)
+DF_SETTINGS = {"population": 8, "sigma": 0.1}  # every derivative-free method's
+CVAR = {"cvar_fraction": 0.1, "cvar_weight": 1.0}
+TAIL = 0.1  # the worst fraction of the test set whose mean MSE is reported
+FULL = {"budget": 60.0, "batch": 8, "train_duration": 80.0, "validation_size": 128,
+        "test_size": 256, "seeds": 3, "gradient_validate_every": 5, "search_validate_every": 3,
+        "fractions": (0.0, 0.25, 0.5, 1.0), "examples": tune_paper.EXAMPLES,
+        "targets": tuple(tune_paper.TARGET_SETS), "methods": METHODS, "cvar_targets": ("a",)}
+QUICK = {"budget": 3.0, "batch": 2, "train_duration": 20.0, "validation_size": 8,
+         "test_size": 8, "seeds": 1, "gradient_validate_every": 2, "search_validate_every": 2,
+         "fractions": (0.0, 0.5, 1.0), "examples": ("tanh",), "targets": ("a",),
+         "methods": ("gradient", "csa", "random"), "cvar_targets": ("a",)}
+OUT = "experiments/results/compare"
+QUICK_OUT = "experiments/results/compare-quick"  # untracked: a smoke run's output
+
+
+def cpu_name() -> str:
+    """The CPU's model name (``lscpu``), or the platform's processor string."""
+    try:
+        text = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
+        for line in text.splitlines():
+            if line.startswith("Model name:"):
+                return line.split(":", 1)[1].strip()
+    except (OSError, subprocess.CalledProcessError):
+        pass
+    return platform.processor() or "unknown"
+
+
+def test_statistics(results: dict) -> dict:
+    """``optimize.statistics`` and the mean MSE of the worst ``TAIL`` of the valid runs."""
+    stats = optimize.statistics(results)
+    mse = np.sort(results["mse"][~results["bad"]])
+    k = max(1, math.ceil(TAIL * mse.size)) if mse.size else 0
+    stats["mse_worst_tail"] = float(mse[-k:].mean()) if k else None
+    return stats
+
+
+class Study:
+    """The study's shared pieces: per example the base scenario and test realisations."""
+
+    def __init__(self, settings: dict):
+        self.settings = settings
+        self.bases = {e: prepare_scenario(paper_scenario(e, "fuzzy"), tune_paper.DEFUZZ,
+                                          dense_rules=True) for e in settings["examples"]}
+        self.test_key = stream_key(tune_paper.SEED, TEST_STREAM)
+        self.untuned: dict[str, dict] = {}  # per example: every run's step 0 is the same
+
+    def tune(self, example: str, target: str, method: str, seed: int,
+             objective: optimize.Objective) -> optimize.TuneResult:
+        """One run within the budget (steps or generations without a cap of their own)."""
+        s, base = self.settings, self.bases[example]
+        common = dict(uncertainty=tune_paper.training_uncertainty(base),
+                      train_duration=s["train_duration"], validation_duration=s["train_duration"],
+                      validation_size=s["validation_size"], time_budget=s["budget"])
+        targets = tune_paper.TARGET_SETS[target]
+        if method == "gradient":
+            return optimize.tune(
+                base, targets, objective, optimize.default_optimizer(tune_paper.LEARNING_RATE),
+                seed, steps=MAX_STEPS, batch_size=s["batch"],
+                validation_every=s["gradient_validate_every"], **common)
+        return optimize.tune_derivative_free(
+            base, targets, objective, seed, method=method, generations=MAX_STEPS,
+            batch_size=s["batch"], validation_every=s["search_validate_every"], **DF_SETTINGS,
+            **common)
+
+    def test(self, example: str, result: optimize.TuneResult, entry: dict) -> dict:
+        """Test statistics of the best values of a history ``entry``."""
+        tuned = dataclasses.replace(result, best_raw=entry["best_raw"]).scenario()
+        results = optimize.held_out(tuned, default_uncertainty(self.bases[example]),
+                                    self.test_key, self.settings["test_size"])
+        return test_statistics(results)
+
+    def evaluate(self, example: str, result: optimize.TuneResult) -> list[dict]:
+        """The test of the run's best at each fraction of the budget: the last validation at
+        or before that time, and at the whole budget the run's last (the first step past it,
+        by the tuners' stopping rule). Equal bests are tested once, the untuned values once
+        per example."""
+        budget, history = self.settings["budget"], result.history
+        points, tested = [], {}
+        for f in self.settings["fractions"]:
+            entry = history[-1] if f >= 1 else [e for e in history
+                                                 if e["elapsed_s"] <= f * budget][-1]
+            if entry["best_step"] == 0 and example in self.untuned:
+                tested[0] = self.untuned[example]
+            if entry["best_step"] not in tested:
+                tested[entry["best_step"]] = self.test(example, result, entry)
+            if entry["best_step"] == 0:
+                self.untuned[example] = tested[0]
+            points.append({"fraction": f, "elapsed_s": entry["elapsed_s"],
+                           "best_step": entry["best_step"],
+                           "best_validation": entry["best_validation"],
+                           "test": tested[entry["best_step"]]})
+        return points
+
+
+def run_record(example, target, method, seed, result, wall_s, points, objective="mean") -> dict:
+    last = result.log[-1]
+    return {
+        "example": example, "targets": target, "method": method, "seed": seed,
+        "objective": objective, "steps": last["step"],
+        "realisation_runs": last["realisation_runs"],
+        "tuning_s": result.history[-1]["elapsed_s"], "wall_s": wall_s,
+        "compile_s": sum(r.get("compile_s") or 0.0 for r in result.log),
+        "tuned_entries": optimize.targets.count(result.setup.mask),
+        "history": [{k: v for k, v in e.items() if k != "best_raw"} for e in result.history],
+        "points": points,
+    }
+
+
+# --------------------------------------------------------------------------------------------
+# Aggregation, table, figure
+
+
+def _spread(values: list) -> dict:
+    values = [v for v in values if v is not None]
+    if not values:
+        return {"median": None, "min": None, "max": None, "n": 0}
+    return {"median": float(np.median(values)), "min": float(min(values)),
+            "max": float(max(values)), "n": len(values)}
+
+
+def aggregate(runs: list[dict], objective: str = "mean") -> list[dict]:
+    """Per example x targets x method x fraction: the test MSE mean's median and spread over
+    the seeds, the failures summed over them."""
+    groups: dict[tuple, list] = {}
+    for r in runs:
+        if r["objective"] != objective:
+            continue
+        for p in r["points"]:
+            groups.setdefault((r["example"], r["targets"], r["method"], p["fraction"]),
+                              []).append((r, p))
+    rows = []
+    for (example, target, method, fraction), items in groups.items():
+        tests = [p["test"] for _, p in items]
+        rows.append({
+            "example": example, "targets": target, "method": method, "fraction": fraction,
+            "seeds": len(items),
+            "elapsed_s": _spread([p["elapsed_s"] for _, p in items]),
+            "mse": _spread([t["mse_mean"] for t in tests]),
+            "mse_worst_tail": _spread([t["mse_worst_tail"] for t in tests]),
+            "failures": sum(t["failures"] for t in tests),
+            "tested": sum(t["n"] for t in tests),
+            "realisation_runs": _spread([r["realisation_runs"] for r, _ in items]),
+        })
+    return rows
+
+
+def _cell(s: dict, digits: str = "{:.3f}") -> str:
+    if s["median"] is None:
+        return "–"
+    return (f"{digits.format(s['median'])} [{digits.format(s['min'])}, "
+            f"{digits.format(s['max'])}]")
+
+
+def markdown_table(rows: list[dict], fractions) -> str:
+    """Median test MSE [min, max over seeds] per method at each fraction of the budget, and
+    the failures at the whole budget, per example and target set."""
+    head = " | ".join(f"test MSE at {f:.0%} [m²]" for f in fractions)
+    lines = [f"| example | targets | method | seeds | {head} | failures | runs at 100 % |",
+             "|---|---|---|---|" + "---|" * len(fractions) + "---|---|"]
+    index = {(r["example"], r["targets"], r["method"], r["fraction"]): r for r in rows}
+    keys = sorted({(r["example"], r["targets"], r["method"]) for r in rows},
+                  key=lambda k: (k[0], k[1], METHODS.index(k[2])))
+    for example, target, method in keys:
+        cells = [index.get((example, target, method, f)) for f in fractions]
+        last = cells[-1]
+        lines.append(
+            f"| {example} | ({target}) | {method} | {last['seeds'] if last else '–'} | "
+            + " | ".join(_cell(c["mse"]) if c else "–" for c in cells)
+            + (f" | {last['failures']}/{last['tested']} | "
+               f"{_cell(last['realisation_runs'], '{:.0f}')} |" if last else " | – | – |"))
+    return "\n".join(lines) + "\n"
+
+
+def cvar_table(runs: list[dict]) -> str:
+    """Mean-MSE against CVaR tuning of the gradient, at the whole budget: the test's mean MSE
+    and its worst 10 %'s mean, median [min, max] over the seeds, and the failures."""
+    lines = ["| example | targets | tuned on | seeds | test MSE mean [m²] | "
+             f"mean of the worst {TAIL:.0%} [m²] | failures |", "|---|---|---|---|---|---|---|"]
+    pairs = sorted({(r["example"], r["targets"]) for r in runs if r["objective"] == "cvar"})
+    for example, target in pairs:
+        for objective in ("mean", "cvar"):
+            chosen = [r["points"][-1]["test"] for r in runs
+                      if (r["example"], r["targets"], r["method"], r["objective"])
+                      == (example, target, "gradient", objective)]
+            if not chosen:
+                continue
+            label = "mean MSE" if objective == "mean" else (
+                f"CVaR (worst {CVAR['cvar_fraction']:.0%}, weight {CVAR['cvar_weight']:g})")
+            lines.append(
+                f"| {example} | ({target}) | {label} | {len(chosen)} | "
+                f"{_cell(_spread([t['mse_mean'] for t in chosen]))} | "
+                f"{_cell(_spread([t['mse_worst_tail'] for t in chosen]))} | "
+                f"{sum(t['failures'] for t in chosen)}/{sum(t['n'] for t in chosen)} |")
+    return "\n".join(lines) + "\n"
+
+
+def mse_figure(rows: list[dict], settings: dict):
+    """Test MSE against tuning time: a panel per example x target set, a line per method
+    (the median over seeds) with the seeds' min-max band."""
+    examples = [e for e in settings["examples"] if any(r["example"] == e for r in rows)]
+    targets = [t for t in settings["targets"] if any(r["targets"] == t for r in rows)]
+    fig = figure(3.6 * max(len(targets), 1), 2.9 * max(len(examples), 1))
+    axes = fig.subplots(max(len(examples), 1), max(len(targets), 1), squeeze=False)
+    colors = {m: f"C{i}" for i, m in enumerate(METHODS)}
+    for i, example in enumerate(examples):
+        for j, target in enumerate(targets):
+            ax = axes[i][j]
+            for method in METHODS:
+                line = sorted((r for r in rows if (r["example"], r["targets"], r["method"])
+                               == (example, target, method) and r["mse"]["median"] is not None),
+                              key=lambda r: r["fraction"])
+                if not line:
+                    continue
+                t = [r["fraction"] * settings["budget"] for r in line]
+                ax.plot(t, [r["mse"]["median"] for r in line], "o-", color=colors[method],
+                        label=method, lw=1.4, ms=3)
+                ax.fill_between(t, [r["mse"]["min"] for r in line],
+                                [r["mse"]["max"] for r in line], color=colors[method],
+                                alpha=0.12, lw=0)
+            ax.set_title(f"{example}, ({target}) {tune_paper.TARGET_SETS[target]}", fontsize=8)
+            ax.set_xlabel("tuning time [s]", fontsize=8)
+            ax.set_ylabel("held-out test MSE [m²]", fontsize=8)
+            ax.tick_params(labelsize=7)
+            ax.grid(alpha=0.3)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    if handles:
+        fig.legend(handles, labels, loc="outside lower center", ncols=len(handles), fontsize=7)
+    return fig
+
+
+def write_outputs(out: pathlib.Path, record: dict, figures: bool) -> None:
+    """results.json, table.md and (``figures``) test_mse_vs_time.png, each atomically."""
+    s = record["settings"]
+    rows = aggregate(record["runs"])
+    record["summary"] = rows
+    outputs.write_json(out / "results.json", record)
+    text = (f"Reduced run: {record['sizes']}\n\n" if record.get("sizes") else "") + \
+        markdown_table(rows, s["fractions"])
+    if any(r["objective"] == "cvar" for r in record["runs"]):
+        text += "\n" + cvar_table(record["runs"])
+    outputs.write_text(out / "table.md", text)
+    if figures and rows:
+        outputs.save_figure(mse_figure(rows, s), out / "test_mse_vs_time.png", dpi=100)
+
+
+# --------------------------------------------------------------------------------------------
+# Driver
+
+
+def plan(settings: dict) -> list[tuple]:
+    """(example, target, method, seed, objective) of every run: seeds outermost, so that an
+    interrupted study has every method (and the CVaR runs) on the seeds it finished."""
+    runs = []
+    for seed in (tune_paper.SEED + i for i in range(settings["seeds"])):
+        runs += [(e, t, m, seed, "mean") for e in settings["examples"]
+                 for t in settings["targets"] for m in settings["methods"]]
+        runs += [(e, t, "gradient", seed, "cvar") for e in settings["examples"]
+                 for t in settings["cvar_targets"]]
+    return runs
+
+
+def run_study(settings: dict, out: pathlib.Path, command: str, sizes: str | None) -> dict:
+    study = Study(settings)
+    objectives = {"mean": tune_paper.OBJECTIVE,
+                  "cvar": dataclasses.replace(tune_paper.OBJECTIVE, **CVAR)}
+    record = {"settings": settings, "df_settings": DF_SETTINGS, "cvar": CVAR, "tail": TAIL,
+              "objective": dataclasses.asdict(tune_paper.OBJECTIVE),
+              "learning_rate": tune_paper.LEARNING_RATE, "defuzz": tune_paper.DEFUZZ,
+              "target_sets": tune_paper.TARGET_SETS, "test_seed": tune_paper.SEED,
+              "cpu": cpu_name(), "command": command, "sizes": sizes, "runs": []}
+    todo = plan(settings)
+    started = time.perf_counter()
+    for i, (example, target, method, seed, objective) in enumerate(todo):
+        begin = time.perf_counter()
+        result = study.tune(example, target, method, seed, objectives[objective])
+        wall = time.perf_counter() - begin
+        points = study.evaluate(example, result)
+        record["runs"].append(run_record(example, target, method, seed, result, wall, points,
+                                         objective))
+        elapsed = time.perf_counter() - started
+        eta = elapsed / (i + 1) * (len(todo) - i - 1)
+        last = points[-1]["test"]
+        print(f"[{i + 1}/{len(todo)}] {example} ({target}) {method} seed {seed} {objective}: "
+              f"{result.log[-1]['step']} steps in {wall:.0f} s (tuning "
+              f"{result.history[-1]['elapsed_s']:.1f} s), test MSE "
+              f"{last['mse_mean'] if last['mse_mean'] is None else round(last['mse_mean'], 4)}"
+              f", {last['failures']} failures; elapsed {elapsed / 60:.1f} min, ETA "
+              f"{eta / 60:.1f} min", file=sys.stderr, flush=True)
+        write_outputs(out, record, figures=i + 1 == len(todo) or todo[i + 1][3] != seed)
+    record["total_s"] = time.perf_counter() - started
+    write_outputs(out, record, figures=True)
+    return record
+
+
+def _refuse(message: str) -> None:
+    """A bad flag: one line on stderr, exit status 2."""
+    print(f"compare_methods.py: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
+def _names(text: str, allowed, flag: str) -> tuple:
+    names = tuple(x for x in text.split(",") if x)
+    for n in names:
+        if n not in allowed:
+            _refuse(f"{flag} names {n!r}; expected some of {', '.join(allowed)}")
+    return names
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", help=f"default {OUT}, or {QUICK_OUT} with --quick")
+    parser.add_argument("--quick", action="store_true", help="smoke run (~2 min)")
+    parser.add_argument("--examples", metavar="LIST")
+    parser.add_argument("--targets", metavar="LIST", help="of a, b, c")
+    parser.add_argument("--methods", metavar="LIST", help=f"of {', '.join(METHODS)}")
+    parser.add_argument("--cvar-targets", metavar="LIST",
+                        help="target sets of the CVaR comparison ('' for none)")
+    parser.add_argument("--seeds", type=int, help="tuning seeds (SEED, SEED + 1, ...)")
+    parser.add_argument("--budget", type=float, help="tuning seconds per run")
+    parser.add_argument("--test-size", type=int, help="held-out test realisations")
+    parser.add_argument("--validation-size", type=int, help="validation realisations")
+    parser.add_argument("--batch", type=int, help="training realisations per step/generation")
+    parser.add_argument("--fractions", metavar="LIST",
+                        help="fractions of the budget at which the bests are tested (0 ... 1)")
+    args = parser.parse_args()
+    settings = dict(QUICK if args.quick else FULL)
+    lists = {"examples": tune_paper.EXAMPLES, "targets": tuple(tune_paper.TARGET_SETS),
+             "methods": METHODS, "cvar_targets": tuple(tune_paper.TARGET_SETS)}
+    for name, allowed in lists.items():
+        value = getattr(args, name)
+        if value is not None:
+            settings[name] = _names(value, allowed, "--" + name.replace("_", "-"))
+    for name, lo in (("seeds", 1), ("test_size", 1), ("validation_size", 1), ("batch", 1)):
+        value = getattr(args, name)
+        if value is not None:
+            if value < lo:
+                _refuse(f"--{name.replace('_', '-')} is {value}; expected an integer >= {lo}")
+            settings[name] = value
+    if args.fractions is not None:
+        try:
+            fractions = tuple(sorted(float(x) for x in args.fractions.split(",") if x))
+        except ValueError:
+            fractions = ()
+        if not fractions or not all(0 <= f <= 1 for f in fractions):
+            _refuse(f"--fractions is {args.fractions!r}; expected numbers in 0 ... 1, "
+                    "comma-separated")
+        settings["fractions"] = fractions
+    if args.budget is not None:
+        if not (math.isfinite(args.budget) and args.budget > 0):
+            _refuse(f"--budget is {args.budget!r}; expected seconds > 0")
+        settings["budget"] = args.budget
+    reduced = {k: v for k, v in settings.items() if v != (QUICK if args.quick else FULL)[k]}
+    sizes = (", ".join(f"{k} {v}" for k, v in reduced.items()) + " (the full configuration: "
+             + ", ".join(f"{k} {FULL[k]}" for k in reduced) + ")") if reduced else None
+    out = pathlib.Path(args.out or (QUICK_OUT if args.quick else OUT))
+    out.mkdir(parents=True, exist_ok=True)
+    command = "python experiments/compare_methods.py " + " ".join(sys.argv[1:])
+    record = run_study(settings, out, command.strip(), sizes)
+    print(markdown_table(record["summary"], settings["fractions"]))
+    print(f"total {record['total_s']:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
