@@ -16,7 +16,7 @@ Conventions:
 - a diverged run is drawn up to its last valid sample only (samples from ``first_bad`` on
   hold a frozen state, not a trajectory), ends in an ``x`` marker and says
   "(diverged at t = … s)" in its legend label;
-- time-series figures shade the disturbance windows ``windows`` = [(t_on, t_off), …] [s]
+- time-series figures shade the disturbance windows ``windows`` = ``[(t_on, t_off), …]`` (seconds)
   in light grey, labelled "disturbance" (see :func:`disturbance_windows`);
 - the 3D path has z pointing down (NED), so its z axis is inverted.
 """
