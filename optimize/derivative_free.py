@@ -380,10 +380,8 @@ def tune_derivative_free(
     run.start(_progress(progress, generations, batch_size, objective))
     if run.state["step"] == 0 and not run.state["log"]:
         run.first_validation()
-    for g in range(run.state["step"], generations):
-        if run.clock.spent():
-            break
-        run.generation(g)
+    while run.state["step"] < generations and not run.clock.spent():
+        run.generation(run.state["step"])
     return run.result()
 
 

@@ -593,10 +593,9 @@ def tune(
         resume: continue from ``out/checkpoint.npz`` if it exists.
         progress: ``True`` for a progress line on stderr, or a callable like ``ProgressLine``.
         callback: called with each log row after it is made (e.g. to stop a run).
-        time_budget: seconds of tuning (steps without compilation or validation, a resumed
-            run's earlier ones included; ``TuningClock``): the run stops at the first step
-            that ends past it, validated there, or at ``steps``, whichever comes first.
-            ``None``: no limit. A resumed run may change it.
+        time_budget: seconds of tuning (``TuningClock``: steps without compilation or
+            validation, a resumed run's earlier ones included); the run stops at the first step
+            past it, validated there, if not at ``steps`` first. ``None``: no limit.
 
     Returns:
         A ``TuneResult``; ``result.values()`` are the best-validation tuned values and
@@ -633,10 +632,8 @@ def tune(
     run.start(_progress(progress, steps, batch_size, objective))
     if run.state["step"] == 0 and not run.state["log"]:
         run.first_validation()
-    for t in range(run.state["step"], steps):
-        if run.clock.spent():
-            break
-        run.train_step(t, checkpoint)
+    while run.state["step"] < steps and not run.clock.spent():
+        run.train_step(run.state["step"], checkpoint)
     return run.result()
 
 
