@@ -44,7 +44,8 @@ from jaxauv import outputs
 from jaxauv.plots import figure
 from jaxauv.scenario import paper_scenario
 from jaxauv.uncertainty import default_uncertainty
-from optimize.training import MAX_STEPS, TEST_STREAM, prepare_scenario, stream_key
+from optimize.setup import TEST_STREAM, prepare_scenario, stream_key
+from optimize.training import MAX_STEPS
 
 METHODS = ("gradient", *optimize.METHODS)
 DF_SETTINGS = {"population": 8, "sigma": 0.1}  # every derivative-free method's

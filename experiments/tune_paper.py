@@ -54,7 +54,7 @@ from jaxauv.scenario_file import validate  # noqa: E402
 from jaxauv.uncertainty import default_uncertainty  # noqa: E402
 from jaxauv_cli import write_json  # noqa: E402
 from optimize import plots  # noqa: E402
-from optimize.training import TEST_STREAM, prepare_scenario, stream_key  # noqa: E402
+from optimize.setup import TEST_STREAM, prepare_scenario, stream_key  # noqa: E402
 
 EXAMPLES = ("tanh", "ellipse")
 TARGET_SETS = {
@@ -148,8 +148,8 @@ def run_example(example: str, settings: dict, out: pathlib.Path) -> dict:
             "tuned_entries": optimize.targets.count(result.setup.mask),
             "budget_runs": result.log[-1]["realisation_runs"], "tune_seconds": seconds,
             "best_step": result.best_step, "test_seconds": test_seconds,
-            "validation_before": optimize.training.validation_row(result.validation_before),
-            "validation_best": optimize.training.validation_row(result.validation_best),
+            "validation_before": optimize.setup.validation_row(result.validation_before),
+            "validation_best": optimize.setup.validation_row(result.validation_best),
         })
         if method == "gradient":
             config = validate(paper_config(example, "fuzzy"))
@@ -231,7 +231,7 @@ def run_sweep(example: str, settings: dict, methods, populations, sigmas) -> lis
                         "population": population, "sigma": sigma, "generations": generations,
                         "budget_runs": result.log[-1]["realisation_runs"],
                         "tune_seconds": time.perf_counter() - t, "best_step": result.best_step,
-                        "validation_best": optimize.training.validation_row(
+                        "validation_best": optimize.setup.validation_row(
                             result.validation_best, OBJECTIVE),
                     }
                     rows.append(row)

@@ -291,7 +291,7 @@ def _tune_and_write(args, config, scenario, out, run_outputs, output_failure) ->
 
     base = result.setup.base
     tuned_defuzz = getattr(getattr(base.controller, "system", None), "defuzz", None)
-    before, after = (optimize.training.validation_row(r, result.setup.objective) for r in
+    before, after = (optimize.setup.validation_row(r, result.setup.objective) for r in
                      (result.validation_before, result.validation_best))
     improved = result.best_step > 0
     # No step beat the input: write the input's own values (not a decode of their encoding).

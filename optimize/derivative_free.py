@@ -49,6 +49,16 @@ from jaxauv.scenario import Scenario
 from jaxauv.uncertainty import MAX_N, UncertaintySpec
 from optimize import checkpoint as ckpt
 from optimize.objective import Objective, population_losses
+from optimize.setup import (
+    _check_counts,
+    _validation_template,
+    check_batch_memory,
+    make_setup,
+    penalty_part,
+    stream_key,
+    validate,
+    validation_row,
+)
 from optimize.targets import combine, count, partition
 from optimize.training import (
     CHECKPOINT_FILE,
@@ -57,21 +67,13 @@ from optimize.training import (
     MAX_STEPS,
     TuneResult,
     TuningClock,
-    _check_counts,
     _checked_state,
     _fields,
     _note,
     _progress,
-    _validation_template,
     _validations,
-    check_batch_memory,
     check_fingerprint,
     check_time_budget,
-    make_setup,
-    penalty_part,
-    stream_key,
-    validate,
-    validation_row,
     write_log,
 )
 

@@ -1,7 +1,7 @@
 """Held-out evaluation of a (tuned) scenario on Monte Carlo realisations, statistics only.
 
 Tuning selects parameters on its validation stream; a report needs a third, untouched set of
-realisations (``training.TEST_STREAM``), typically of the full horizon and the scenario's own
+realisations (``setup.TEST_STREAM``), typically of the full horizon and the scenario's own
 disturbance windows, and the same realisations for every controller compared (realisation i
 comes from ``fold_in(key, i)`` alone, and each uncertainty model from its own stream, so
 switching the model error off for "PID 1 with the exact model" leaves the disturbances and

@@ -511,12 +511,12 @@ def test_progress_line_splits_the_loss_and_keeps_significant_digits():
 
 def test_penalty_part_uses_the_objectives_weights():
     losses, bad = np.array([1.0, 100.0, 3.0, 100.0]), np.array([False, True, False, True])
-    assert optimize.training.penalty_part(losses, bad) == pytest.approx(50.0, rel=1e-12)
+    assert optimize.setup.penalty_part(losses, bad) == pytest.approx(50.0, rel=1e-12)
     cvar = optimize.Objective(cvar_fraction=0.5, cvar_weight=0.5)
     # weights 0.125 + 0.25 on each of the two worst (the diverged ones), 0.125 on the others
-    assert optimize.training.penalty_part(losses, bad, cvar) == pytest.approx(75.0, rel=1e-12)
+    assert optimize.setup.penalty_part(losses, bad, cvar) == pytest.approx(75.0, rel=1e-12)
     total = float(cvar.aggregate(jnp.asarray(losses)))
-    assert total - optimize.training.penalty_part(losses, bad, cvar) == pytest.approx(0.5)
+    assert total - optimize.setup.penalty_part(losses, bad, cvar) == pytest.approx(0.5)
 
 
 def test_validations_left():
