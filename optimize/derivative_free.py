@@ -74,6 +74,7 @@ from optimize.training import (
     _validations,
     check_fingerprint,
     check_time_budget,
+    end_step,
     write_log,
 )
 
@@ -550,21 +551,10 @@ class _SearchRun:
                 "sigma": strategy.step_size(self.es_state),
                 "population_loss": float(np.mean(losses)),
             }
-        row["step_s"] = time.perf_counter() - begin - compiling.seconds
-        row["compile_s"] = compiling.seconds
-        timing["steps"] += 1
-        timing["step_s"] += row["step_s"]
-        self.clock.add(row["step_s"])
-        self.state["step"] = g + 1
-        validating = ((g + 1) % self.validation_every == 0 or g + 1 == self.generations
-                      or self.clock.spent())
-        if validating:
-            row["compile_s"] += self.validate_now(row)
-        if first:
-            self._note_first_generation(g, compiling.seconds, row["step_s"])
-        self.record(row)
-        if validating:
-            self.save()
+        note = (functools.partial(self._note_first_generation, g, compiling.seconds) if first
+                else None)
+        end_step(self, row, g + 1, self.generations,
+                 time.perf_counter() - begin - compiling.seconds, compiling.seconds, note)
 
     def _note_first_generation(self, g: int, compile_s: float, step_s: float) -> None:
         rate = significant(self.runs / step_s) if step_s > 0 else "-"

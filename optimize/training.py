@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import io
 import math
 import pathlib
@@ -535,21 +536,9 @@ class _TuneRun:
                 "grad_norm": float(optax.tree.norm(grad)),
                 "realisation_runs": (t + 1) * batch_size,
             }
-        row["step_s"] = time.perf_counter() - begin - compiling.seconds
-        row["compile_s"] = compiling.seconds
-        timing["steps"] += 1
-        timing["step_s"] += row["step_s"]
-        self.clock.add(row["step_s"])
-        self.state["step"] = t + 1
-        validating = ((t + 1) % self.validation_every == 0 or t + 1 == self.steps
-                      or self.clock.spent())
-        if validating:
-            row["compile_s"] += self.validate_now(row)
-        if first:
-            self._note_first_step(t, compiling.seconds, row["step_s"])
-        self.record(row)
-        if validating:
-            self.save()
+        note = functools.partial(self._note_first_step, t, compiling.seconds) if first else None
+        end_step(self, row, t + 1, self.steps, time.perf_counter() - begin - compiling.seconds,
+                 compiling.seconds, note)
 
     def _note_first_step(self, t: int, compile_s: float, step_s: float) -> None:
         rate = significant(self.batch_size / step_s) if step_s > 0 else "-"
@@ -572,6 +561,29 @@ class _TuneRun:
             validation_best=self.validation_best,
             history=self.clock.entries(lambda best: combine(best, self.frozen, mask)),
         )
+
+
+def end_step(run, row: dict, done: int, total: int, step_s: float, compile_s: float,
+             note: Callable[[float], None] | None = None) -> None:
+    """What either tuner does after a step or generation (``done`` of ``total``): its time
+    without compilation on the row, the timings and the tuning clock, the step count; at a
+    validation step (every ``validation_every``, the last, or the budget spent) the
+    validation, the row logged, then the checkpoint. ``note`` is called with the step's time
+    before the row is logged (the first step's estimate). ``run`` is a ``_TuneRun`` or a
+    ``derivative_free._SearchRun``."""
+    row["step_s"], row["compile_s"] = step_s, compile_s
+    run.timing["steps"] += 1
+    run.timing["step_s"] += step_s
+    run.clock.add(step_s)
+    run.state["step"] = done
+    validating = done % run.validation_every == 0 or done == total or run.clock.spent()
+    if validating:
+        row["compile_s"] += run.validate_now(row)
+    if note is not None:
+        note(step_s)
+    run.record(row)
+    if validating:
+        run.save()
 
 
 def _fields(results: Mapping | None) -> dict:
