@@ -73,8 +73,10 @@ from optimize.training import (
     _progress,
     _validations,
     check_fingerprint,
+    check_not_behind,
     check_time_budget,
     end_step,
+    note_resume,
     write_log,
 )
 
@@ -437,11 +439,7 @@ class _SearchRun:
         }, finite=("best",))
         self.state = _checked_state(meta["state"], path)
         self.clock.restore(meta, trees["history_best"], self.state["log"], path)
-        if self.generations < self.state["step"]:
-            raise ValueError(
-                f"generations is {self.generations}, but {path} is at generation "
-                f"{self.state['step']}; expected generations >= {self.state['step']} (a resumed "
-                "run continues from its checkpoint; it cannot go back)")
+        check_not_behind(self.generations, self.state["step"], "generations", "generation", path)
         self.es_state, self.best = _numpy(trees["strategy"]), trees["best"]
         if isinstance(self.strategy, CSA):
             self.strategy.restore_rng(meta.get("rng"), path)
@@ -452,11 +450,7 @@ class _SearchRun:
         """Start the clock (counting a resumed run's earlier time) and the progress report."""
         self.report = report
         self.started = time.perf_counter() - self.state["elapsed"]
-        if self.state["step"] > 0:
-            _note(report, f"resuming from generation {self.state['step']} of {self.path} (best "
-                          f"validation {significant(self.state['best_validation'], 4)} at "
-                          f"generation {self.state['best_step']}); running to generation "
-                          f"{self.generations}")
+        note_resume(report, self.state, self.path, "generation", self.generations)
 
     def save(self) -> None:
         if self.out_dir is None:

@@ -431,12 +431,7 @@ class _TuneRun:
         }, finite=("trainable", "opt_state", "best"))
         self.state = _checked_state(meta["state"], path)
         self.clock.restore(meta, trees["history_best"], self.state["log"], path)
-        if self.steps < self.state["step"]:
-            raise ValueError(
-                f"steps is {self.steps}, but {path} is at step {self.state['step']}; expected "
-                f"steps >= {self.state['step']} (a resumed run continues from its checkpoint; "
-                "it cannot go back)"
-            )
+        check_not_behind(self.steps, self.state["step"], "steps", "step", path)
         self.trainable, self.opt_state = trees["trainable"], trees["opt_state"]
         self.best = trees["best"]
         self.validation_before = {k: np.asarray(v) for k, v in trees["validation_before"].items()}
@@ -446,10 +441,7 @@ class _TuneRun:
         """Start the clock (counting a resumed run's earlier time) and the progress report."""
         self.report = report
         self.started = time.perf_counter() - self.state["elapsed"]
-        if self.state["step"] > 0:
-            _note(report, f"resuming from step {self.state['step']} of {self.path} (best "
-                          f"validation {significant(self.state['best_validation'], 4)} at step "
-                          f"{self.state['best_step']}); running to step {self.steps}")
+        note_resume(report, self.state, self.path, "step", self.steps)
 
     def save(self) -> None:
         if self.out_dir is None:
@@ -561,6 +553,24 @@ class _TuneRun:
             validation_best=self.validation_best,
             history=self.clock.entries(lambda best: combine(best, self.frozen, mask)),
         )
+
+
+def check_not_behind(requested: int, done: int, name: str, unit: str, path) -> None:
+    """A resumed run asks for ``requested`` steps (or generations) and its checkpoint at
+    ``path`` has ``done``: ``ValueError`` naming ``name`` if it would have to go back."""
+    if requested < done:
+        raise ValueError(
+            f"{name} is {requested}, but {path} is at {unit} {done}; expected {name} >= {done} "
+            "(a resumed run continues from its checkpoint; it cannot go back)"
+        )
+
+
+def note_resume(report, state: dict, path, unit: str, total: int) -> None:
+    """The progress note of a run resumed from ``path`` (nothing for a fresh run)."""
+    if state["step"] > 0:
+        _note(report, f"resuming from {unit} {state['step']} of {path} (best validation "
+                      f"{significant(state['best_validation'], 4)} at {unit} "
+                      f"{state['best_step']}); running to {unit} {total}")
 
 
 def end_step(run, row: dict, done: int, total: int, step_s: float, compile_s: float,
