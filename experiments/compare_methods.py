@@ -19,10 +19,18 @@ test realisations by the mean MSE and by the mean of the worst 10 %.
 
 The examples, target sets, objective, defuzzifier, training uncertainty, learning rate and the
 test stream are tune_paper.py's (imported from it). Each derivative-free method runs with
-the population and initial step size of DF_SETTINGS (the command line's defaults, a stated
-choice, not a sweep: tune_paper.py --methods sweeps them). Writes results.json, table.md and
-test_mse_vs_time.png into the output directory, each atomically, after every run (so an
-interrupted study leaves what it finished).
+the population and initial step size of DF_SETTINGS, the gradient with tune_paper.py's
+learning rate and the study's batch, unless swept: ``--populations`` x ``--sigmas`` for every
+derivative-free method, ``--learning-rates`` x ``--gradient-batches`` for the gradient. Of a
+swept method, the configuration with the lowest median validation loss at the whole budget is
+the one in the main table and the figure (the test set plays no part in the choice); every
+configuration is in the sweep table. Writes results.json, table.md and test_mse_vs_time.png
+into the output directory, each atomically, after every run (so an interrupted study leaves
+what it finished).
+
+    python experiments/compare_methods.py --examples tanh --targets a --seeds 2 --budget 12 \\
+        --methods gradient,cmaes,sep_cmaes --populations 8,16 --sigmas 0.05,0.2 \\
+        --learning-rates 0.02,0.1 --cvar-targets '' --out /tmp/sweep   # a sweep
 """
 
 from __future__ import annotations
@@ -47,18 +55,26 @@ from jaxauv.uncertainty import default_uncertainty
 from optimize.setup import TEST_STREAM, prepare_scenario, stream_key
 from optimize.training import MAX_STEPS
 
-METHODS = ("gradient", *optimize.METHODS)
-DF_SETTINGS = {"population": 8, "sigma": 0.1}  # every derivative-free method's
+METHODS = ("gradient", "hybrid", *optimize.METHODS)
+# The hybrid: a derivative-free search for the first ``share`` of the budget, then the
+# gradient from the search's best values for the rest (both stages with their own settings).
+HYBRID = {"search": "cmaes", "share": 0.5}
+DF_SETTINGS = {"population": 8, "sigma": 0.1}  # every derivative-free method's default
 CVAR = {"cvar_fraction": 0.1, "cvar_weight": 1.0}
 TAIL = 0.1  # the worst fraction of the test set whose mean MSE is reported
 FULL = {"budget": 60.0, "batch": 8, "train_duration": 80.0, "validation_size": 128,
         "test_size": 256, "seeds": 3, "gradient_validate_every": 5, "search_validate_every": 3,
         "fractions": (0.0, 0.25, 0.5, 1.0), "examples": tune_paper.EXAMPLES,
-        "targets": tuple(tune_paper.TARGET_SETS), "methods": METHODS, "cvar_targets": ("a",)}
+        "targets": tuple(tune_paper.TARGET_SETS),
+        "methods": tuple(m for m in METHODS if m != "hybrid"), "cvar_targets": ("a",),
+        "populations": (DF_SETTINGS["population"],), "sigmas": (DF_SETTINGS["sigma"],),
+        "learning_rates": (tune_paper.LEARNING_RATE,), "gradient_batches": None}
 QUICK = {"budget": 3.0, "batch": 2, "train_duration": 20.0, "validation_size": 8,
          "test_size": 8, "seeds": 1, "gradient_validate_every": 2, "search_validate_every": 2,
          "fractions": (0.0, 0.5, 1.0), "examples": ("tanh",), "targets": ("a",),
-         "methods": ("gradient", "csa", "random"), "cvar_targets": ("a",)}
+         "methods": ("gradient", "csa", "random"), "cvar_targets": ("a",),
+         "populations": (DF_SETTINGS["population"],), "sigmas": (DF_SETTINGS["sigma"],),
+         "learning_rates": (tune_paper.LEARNING_RATE,), "gradient_batches": None}
 OUT = "experiments/results/compare"
 QUICK_OUT = "experiments/results/compare-quick"  # untracked: a smoke run's output
 
@@ -95,22 +111,39 @@ class Study:
         self.untuned: dict[str, dict] = {}  # per example: every run's step 0 is the same
 
     def tune(self, example: str, target: str, method: str, seed: int,
-             objective: optimize.Objective) -> optimize.TuneResult:
-        """One run within the budget (steps or generations without a cap of their own)."""
-        s, base = self.settings, self.bases[example]
-        common = dict(uncertainty=tune_paper.training_uncertainty(base),
+             objective: optimize.Objective, config: dict) -> list[optimize.TuneResult]:
+        """One run within the budget (steps or generations without a cap of their own), with
+        the method's ``config`` (``configurations``): its stages' results, one for every
+        method but the hybrid, whose gradient stage starts from its search's best values."""
+        budget = self.settings["budget"]
+        if method != "hybrid":
+            return [self._stage(example, self.bases[example], target, method, seed, objective,
+                                config, budget)]
+        search = {"population": DF_SETTINGS["population"], "sigma": DF_SETTINGS["sigma"]}
+        first = self._stage(example, self.bases[example], target, HYBRID["search"], seed,
+                            objective, search, HYBRID["share"] * budget)
+        second = self._stage(example, first.scenario(), target, "gradient", seed, objective,
+                             config, (1.0 - HYBRID["share"]) * budget)
+        return [first, second]
+
+    def _stage(self, example: str, base, target: str, method: str, seed: int,
+               objective: optimize.Objective, config: dict, budget: float) -> optimize.TuneResult:
+        """One tuner's run of ``base`` (the example's, or a first stage's best) for
+        ``budget`` seconds, on the example's training uncertainty."""
+        s = self.settings
+        common = dict(uncertainty=tune_paper.training_uncertainty(self.bases[example]),
                       train_duration=s["train_duration"], validation_duration=s["train_duration"],
-                      validation_size=s["validation_size"], time_budget=s["budget"])
+                      validation_size=s["validation_size"], time_budget=budget)
         targets = tune_paper.TARGET_SETS[target]
         if method == "gradient":
             return optimize.tune(
-                base, targets, objective, optimize.default_optimizer(tune_paper.LEARNING_RATE),
-                seed, steps=MAX_STEPS, batch_size=s["batch"],
+                base, targets, objective, optimize.default_optimizer(config["learning_rate"]),
+                seed, steps=MAX_STEPS, batch_size=config["batch"],
                 validation_every=s["gradient_validate_every"], **common)
         return optimize.tune_derivative_free(
             base, targets, objective, seed, method=method, generations=MAX_STEPS,
-            batch_size=s["batch"], validation_every=s["search_validate_every"], **DF_SETTINGS,
-            **common)
+            batch_size=s["batch"], validation_every=s["search_validate_every"],
+            population=config["population"], sigma=config["sigma"], **common)
 
     def test(self, example: str, result: optimize.TuneResult, entry: dict) -> dict:
         """Test statistics of the best values of a history ``entry``."""
@@ -119,39 +152,76 @@ class Study:
                                     self.test_key, self.settings["test_size"])
         return test_statistics(results)
 
-    def evaluate(self, example: str, result: optimize.TuneResult) -> list[dict]:
+    def evaluate(self, example: str, stages: list[optimize.TuneResult]) -> list[dict]:
         """The test of the run's best at each fraction of the budget: the last validation at
         or before that time, and at the whole budget the run's last (the first step past it,
-        by the tuners' stopping rule). Equal bests are tested once, the untuned values once
-        per example."""
-        budget, history = self.settings["budget"], result.history
+        by the tuners' stopping rule). A later stage's clock continues the earlier's. Equal
+        bests are tested once, the untuned values once per example."""
+        budget = self.settings["budget"]
+        history = staged_history(stages)
         points, tested = [], {}
         for f in self.settings["fractions"]:
-            entry = history[-1] if f >= 1 else [e for e in history
-                                                 if e["elapsed_s"] <= f * budget][-1]
-            if entry["best_step"] == 0 and example in self.untuned:
-                tested[0] = self.untuned[example]
-            if entry["best_step"] not in tested:
-                tested[entry["best_step"]] = self.test(example, result, entry)
-            if entry["best_step"] == 0:
-                self.untuned[example] = tested[0]
-            points.append({"fraction": f, "elapsed_s": entry["elapsed_s"],
+            i, entry = history[-1] if f >= 1 else [
+                (i, e) for i, e in history if e["elapsed_s"] <= f * budget][-1]
+            untuned = i == 0 and entry["best_step"] == 0
+            key = (i, entry["best_step"])
+            if untuned and example in self.untuned:
+                tested[key] = self.untuned[example]
+            if key not in tested:
+                tested[key] = self.test(example, stages[i], entry)
+            if untuned:
+                self.untuned[example] = tested[key]
+            points.append({"fraction": f, "elapsed_s": entry["elapsed_s"], "stage": i,
                            "best_step": entry["best_step"],
                            "best_validation": entry["best_validation"],
-                           "test": tested[entry["best_step"]]})
+                           "test": tested[key]})
         return points
 
 
-def run_record(example, target, method, seed, result, wall_s, points, objective="mean") -> dict:
-    last = result.log[-1]
+def staged_history(stages: list[optimize.TuneResult]) -> list[tuple[int, dict]]:
+    """(stage, entry) of every stage's history in order, each stage's tuning clock
+    (``elapsed_s``) continuing the one before it."""
+    out, offset = [], 0.0
+    for i, result in enumerate(stages):
+        out += [(i, dict(e, elapsed_s=e["elapsed_s"] + offset)) for e in result.history]
+        offset += result.history[-1]["elapsed_s"]
+    return out
+
+
+def configurations(method: str, settings: dict) -> list[dict]:
+    """The settings a method is run with: the gradient's (and the hybrid's gradient stage's)
+    learning rates x batch sizes, a derivative-free method's populations x initial step sizes
+    (one each unless swept)."""
+    if method in ("gradient", "hybrid"):  # the hybrid's gradient stage
+        return [{"learning_rate": lr, "batch": b} for lr in settings["learning_rates"]
+                for b in settings["gradient_batches"] or (settings["batch"],)]
+    return [{"population": p, "sigma": sg} for p in settings["populations"]
+            for sg in settings["sigmas"]]
+
+
+def config_label(config: dict | None) -> str:
+    """A run's configuration in a table cell ('lr 0.05, B 8' or 'pop 8, σ 0.1')."""
+    if not config:
+        return "default"
+    if "learning_rate" in config:
+        return f"lr {config['learning_rate']:g}, B {config['batch']}"
+    return f"pop {config['population']}, σ {config['sigma']:g}"
+
+
+def run_record(example, target, method, seed, stages, wall_s, points, objective="mean",
+               config=None) -> dict:
+    """One run's record: its stages' steps, simulated runs, tuning clock and compile time
+    added up, and their histories as one (the stage of each entry beside it)."""
     return {
         "example": example, "targets": target, "method": method, "seed": seed,
-        "objective": objective, "steps": last["step"],
-        "realisation_runs": last["realisation_runs"],
-        "tuning_s": result.history[-1]["elapsed_s"], "wall_s": wall_s,
-        "compile_s": sum(r.get("compile_s") or 0.0 for r in result.log),
-        "tuned_entries": optimize.targets.count(result.setup.mask),
-        "history": [{k: v for k, v in e.items() if k != "best_raw"} for e in result.history],
+        "objective": objective, "config": config,
+        "steps": sum(r.log[-1]["step"] for r in stages),
+        "realisation_runs": sum(r.log[-1]["realisation_runs"] for r in stages),
+        "tuning_s": staged_history(stages)[-1][1]["elapsed_s"], "wall_s": wall_s,
+        "compile_s": sum(e.get("compile_s") or 0.0 for r in stages for e in r.log),
+        "tuned_entries": optimize.targets.count(stages[-1].setup.mask),
+        "history": [{"stage": i, **{k: v for k, v in e.items() if k != "best_raw"}}
+                    for i, e in staged_history(stages)],
         "points": points,
     }
 
@@ -169,21 +239,25 @@ def _spread(values: list) -> dict:
 
 
 def aggregate(runs: list[dict], objective: str = "mean") -> list[dict]:
-    """Per example x targets x method x fraction: the test MSE mean's median and spread over
-    the seeds, the failures summed over them."""
+    """Per example x targets x method x configuration x fraction: the best validation loss's
+    and the test MSE mean's median and spread over the seeds, the failures summed over them;
+    ``selected``: the method's configuration with the lowest median validation loss at the
+    whole budget (the test set plays no part in the choice)."""
     groups: dict[tuple, list] = {}
     for r in runs:
         if r["objective"] != objective:
             continue
         for p in r["points"]:
-            groups.setdefault((r["example"], r["targets"], r["method"], p["fraction"]),
-                              []).append((r, p))
+            key = (r["example"], r["targets"], r["method"], config_label(r.get("config")),
+                   p["fraction"])
+            groups.setdefault(key, []).append((r, p))
     rows = []
-    for (example, target, method, fraction), items in groups.items():
+    for (example, target, method, label, fraction), items in groups.items():
         tests = [p["test"] for _, p in items]
         rows.append({
-            "example": example, "targets": target, "method": method, "fraction": fraction,
-            "seeds": len(items),
+            "example": example, "targets": target, "method": method, "config": label,
+            "fraction": fraction, "seeds": len(items),
+            "validation": _spread([p["best_validation"] for _, p in items]),
             "elapsed_s": _spread([p["elapsed_s"] for _, p in items]),
             "mse": _spread([t["mse_mean"] for t in tests]),
             "mse_worst_tail": _spread([t["mse_worst_tail"] for t in tests]),
@@ -191,6 +265,16 @@ def aggregate(runs: list[dict], objective: str = "mean") -> list[dict]:
             "tested": sum(t["n"] for t in tests),
             "realisation_runs": _spread([r["realisation_runs"] for r, _ in items]),
         })
+    last = max((r["fraction"] for r in rows), default=1.0)
+    best: dict[tuple, tuple] = {}
+    for r in rows:
+        v = r["validation"]["median"]
+        if r["fraction"] == last and v is not None:
+            k = (r["example"], r["targets"], r["method"])
+            best[k] = min(best.get(k, (v, r["config"])), (v, r["config"]))
+    for r in rows:
+        chosen = best.get((r["example"], r["targets"], r["method"]))
+        r["selected"] = chosen is None or chosen[1] == r["config"]
     return rows
 
 
@@ -202,22 +286,43 @@ def _cell(s: dict, digits: str = "{:.3f}") -> str:
 
 
 def markdown_table(rows: list[dict], fractions) -> str:
-    """Median test MSE [min, max over seeds] per method at each fraction of the budget, and
-    the failures at the whole budget, per example and target set."""
+    """Median test MSE [min, max over seeds] per method (its selected configuration) at each
+    fraction of the budget, and the failures at the whole budget, per example and target
+    set."""
+    rows = [r for r in rows if r["selected"]]
     head = " | ".join(f"test MSE at {f:.0%} [m²]" for f in fractions)
-    lines = [f"| example | targets | method | seeds | {head} | failures | runs at 100 % |",
-             "|---|---|---|---|" + "---|" * len(fractions) + "---|---|"]
+    lines = [f"| example | targets | method | configuration | seeds | {head} | failures | "
+             "runs at 100 % |",
+             "|---|---|---|---|---|" + "---|" * len(fractions) + "---|---|"]
     index = {(r["example"], r["targets"], r["method"], r["fraction"]): r for r in rows}
-    keys = sorted({(r["example"], r["targets"], r["method"]) for r in rows},
+    keys = sorted({(r["example"], r["targets"], r["method"], r["config"]) for r in rows},
                   key=lambda k: (k[0], k[1], METHODS.index(k[2])))
-    for example, target, method in keys:
+    for example, target, method, label in keys:
         cells = [index.get((example, target, method, f)) for f in fractions]
         last = cells[-1]
         lines.append(
-            f"| {example} | ({target}) | {method} | {last['seeds'] if last else '–'} | "
+            f"| {example} | ({target}) | {method} | {label} | "
+            f"{last['seeds'] if last else '–'} | "
             + " | ".join(_cell(c["mse"]) if c else "–" for c in cells)
             + (f" | {last['failures']}/{last['tested']} | "
                f"{_cell(last['realisation_runs'], '{:.0f}')} |" if last else " | – | – |"))
+    return "\n".join(lines) + "\n"
+
+
+def sweep_table(rows: list[dict]) -> str:
+    """Every configuration of every method at the whole budget: the median best validation
+    loss (what picks the selected one, marked) and the median test MSE [min, max]."""
+    last = max(r["fraction"] for r in rows)
+    rows = sorted((r for r in rows if r["fraction"] == last),
+                  key=lambda r: (r["example"], r["targets"], METHODS.index(r["method"]),
+                                 r["config"]))
+    lines = ["| example | targets | method | configuration | seeds | validation loss | "
+             "test MSE [m²] | failures | selected |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(
+            f"| {r['example']} | ({r['targets']}) | {r['method']} | {r['config']} | "
+            f"{r['seeds']} | {_cell(r['validation'])} | {_cell(r['mse'])} | "
+            f"{r['failures']}/{r['tested']} | {'yes' if r['selected'] else ''} |")
     return "\n".join(lines) + "\n"
 
 
@@ -257,7 +362,8 @@ def mse_figure(rows: list[dict], settings: dict):
             ax = axes[i][j]
             for method in METHODS:
                 line = sorted((r for r in rows if (r["example"], r["targets"], r["method"])
-                               == (example, target, method) and r["mse"]["median"] is not None),
+                               == (example, target, method) and r["selected"]
+                               and r["mse"]["median"] is not None),
                               key=lambda r: r["fraction"])
                 if not line:
                     continue
@@ -286,6 +392,8 @@ def write_outputs(out: pathlib.Path, record: dict, figures: bool) -> None:
     outputs.write_json(out / "results.json", record)
     text = (f"Reduced run: {record['sizes']}\n\n" if record.get("sizes") else "") + \
         markdown_table(rows, s["fractions"])
+    if len({(r["method"], r["config"]) for r in rows}) > len({r["method"] for r in rows}):
+        text += "\nThe sweep, at the whole budget:\n\n" + sweep_table(rows)
     if any(r["objective"] == "cvar" for r in record["runs"]):
         text += "\n" + cvar_table(record["runs"])
     outputs.write_text(out / "table.md", text)
@@ -298,14 +406,16 @@ def write_outputs(out: pathlib.Path, record: dict, figures: bool) -> None:
 
 
 def plan(settings: dict) -> list[tuple]:
-    """(example, target, method, seed, objective) of every run: seeds outermost, so that an
-    interrupted study has every method (and the CVaR runs) on the seeds it finished."""
+    """(example, target, method, seed, objective, configuration) of every run: seeds
+    outermost, so that an interrupted study has every method (and the CVaR runs) on the seeds
+    it finished. The CVaR runs take the gradient's first configuration."""
     runs = []
     for seed in (tune_paper.SEED + i for i in range(settings["seeds"])):
-        runs += [(e, t, m, seed, "mean") for e in settings["examples"]
-                 for t in settings["targets"] for m in settings["methods"]]
-        runs += [(e, t, "gradient", seed, "cvar") for e in settings["examples"]
-                 for t in settings["cvar_targets"]]
+        runs += [(e, t, m, seed, "mean", c) for e in settings["examples"]
+                 for t in settings["targets"] for m in settings["methods"]
+                 for c in configurations(m, settings)]
+        runs += [(e, t, "gradient", seed, "cvar", configurations("gradient", settings)[0])
+                 for e in settings["examples"] for t in settings["cvar_targets"]]
     return runs
 
 
@@ -313,26 +423,28 @@ def run_study(settings: dict, out: pathlib.Path, command: str, sizes: str | None
     study = Study(settings)
     objectives = {"mean": tune_paper.OBJECTIVE,
                   "cvar": dataclasses.replace(tune_paper.OBJECTIVE, **CVAR)}
-    record = {"settings": settings, "df_settings": DF_SETTINGS, "cvar": CVAR, "tail": TAIL,
+    record = {"settings": settings, "df_settings": DF_SETTINGS, "hybrid": HYBRID,
+              "cvar": CVAR, "tail": TAIL,
               "objective": dataclasses.asdict(tune_paper.OBJECTIVE),
               "learning_rate": tune_paper.LEARNING_RATE, "defuzz": tune_paper.DEFUZZ,
               "target_sets": tune_paper.TARGET_SETS, "test_seed": tune_paper.SEED,
               "cpu": cpu_name(), "command": command, "sizes": sizes, "runs": []}
     todo = plan(settings)
     started = time.perf_counter()
-    for i, (example, target, method, seed, objective) in enumerate(todo):
+    for i, (example, target, method, seed, objective, config) in enumerate(todo):
         begin = time.perf_counter()
-        result = study.tune(example, target, method, seed, objectives[objective])
+        stages = study.tune(example, target, method, seed, objectives[objective], config)
         wall = time.perf_counter() - begin
-        points = study.evaluate(example, result)
-        record["runs"].append(run_record(example, target, method, seed, result, wall, points,
-                                         objective))
+        points = study.evaluate(example, stages)
+        record["runs"].append(run_record(example, target, method, seed, stages, wall, points,
+                                         objective, config))
         elapsed = time.perf_counter() - started
         eta = elapsed / (i + 1) * (len(todo) - i - 1)
         last = points[-1]["test"]
-        print(f"[{i + 1}/{len(todo)}] {example} ({target}) {method} seed {seed} {objective}: "
-              f"{result.log[-1]['step']} steps in {wall:.0f} s (tuning "
-              f"{result.history[-1]['elapsed_s']:.1f} s), test MSE "
+        print(f"[{i + 1}/{len(todo)}] {example} ({target}) {method} ({config_label(config)}) "
+              f"seed {seed} {objective}: "
+              f"{record['runs'][-1]['steps']} steps in {wall:.0f} s (tuning "
+              f"{record['runs'][-1]['tuning_s']:.1f} s), test MSE "
               f"{last['mse_mean'] if last['mse_mean'] is None else round(last['mse_mean'], 4)}"
               f", {last['failures']} failures; elapsed {elapsed / 60:.1f} min, ETA "
               f"{eta / 60:.1f} min", file=sys.stderr, flush=True)
@@ -356,6 +468,17 @@ def _names(text: str, allowed, flag: str) -> tuple:
     return names
 
 
+def _numbers(text: str, kind, flag: str) -> tuple:
+    """A comma-separated list of positive numbers of ``kind``, or a refusal."""
+    try:
+        values = tuple(kind(x) for x in text.split(",") if x)
+    except ValueError:
+        values = ()
+    if not values or not all(math.isfinite(v) and v > 0 for v in values):
+        _refuse(f"{flag} is {text!r}; expected {kind.__name__} values > 0, comma-separated")
+    return values
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", help=f"default {OUT}, or {QUICK_OUT} with --quick")
@@ -370,6 +493,15 @@ def main() -> None:
     parser.add_argument("--test-size", type=int, help="held-out test realisations")
     parser.add_argument("--validation-size", type=int, help="validation realisations")
     parser.add_argument("--batch", type=int, help="training realisations per step/generation")
+    parser.add_argument("--populations", metavar="LIST",
+                        help="derivative-free population sizes to sweep (default 8)")
+    parser.add_argument("--sigmas", metavar="LIST",
+                        help="derivative-free initial step sizes to sweep (default 0.1)")
+    parser.add_argument("--learning-rates", metavar="LIST",
+                        help=f"the gradient's learning rates to sweep (default "
+                             f"{tune_paper.LEARNING_RATE})")
+    parser.add_argument("--gradient-batches", metavar="LIST",
+                        help="the gradient's batch sizes to sweep (default --batch)")
     parser.add_argument("--fractions", metavar="LIST",
                         help="fractions of the budget at which the bests are tested (0 ... 1)")
     args = parser.parse_args()
@@ -386,6 +518,11 @@ def main() -> None:
             if value < lo:
                 _refuse(f"--{name.replace('_', '-')} is {value}; expected an integer >= {lo}")
             settings[name] = value
+    for name, kind in (("populations", int), ("sigmas", float), ("learning_rates", float),
+                       ("gradient_batches", int)):
+        value = getattr(args, name)
+        if value is not None:
+            settings[name] = _numbers(value, kind, "--" + name.replace("_", "-"))
     if args.fractions is not None:
         try:
             fractions = tuple(sorted(float(x) for x in args.fractions.split(",") if x))

@@ -101,12 +101,17 @@ def test_batch_equals_single_runs(case):
     for i, member in enumerate(members):
         single = jaxauv.simulate(member)
         assert not bool(single.status.diverged)
+        # A lane flagged diverged keeps its last state: the status says where, before the
+        # fields' differences do.
+        status = (bool(batch.status.diverged[i]), int(batch.status.first_bad[i]))
+        assert status == (False, -1), (case, i, "diverged in the batch at sample", status[1])
         for name in ("state", "s", "error", "tau", "gains"):
             ours, ref = np.asarray(getattr(batch, name)[i]), np.asarray(getattr(single, name))
             # Rounding level relative to the field's scale, as in
             # test_closed_loop.test_vmap_equals_separate_runs; a component that mixes lanes
             # is off by the members' differences (≥ 1e-4 relative here).
             scale = max(np.abs(ref).max(), 1e-300)
-            assert np.abs(ours - ref).max() <= 1e-12 * scale, (case, name, i)
+            off = np.abs(ours - ref).reshape(len(ref), -1).max(axis=1) > 1e-12 * scale
+            assert not off.any(), (case, name, i, "first sample off", int(np.argmax(off)))
     # Members differ, so a batch that copied one member into all would fail above.
     assert not np.allclose(batch.state[0], batch.state[1])
