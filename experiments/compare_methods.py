@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import math
 import pathlib
 import platform
@@ -419,18 +420,70 @@ def plan(settings: dict) -> list[tuple]:
     return runs
 
 
-def run_study(settings: dict, out: pathlib.Path, command: str, sizes: str | None) -> dict:
+# What every run of one study shares: a study continued with --resume must keep them.
+SHARED = ("budget", "batch", "train_duration", "validation_size", "test_size",
+          "gradient_validate_every", "search_validate_every", "fractions")
+# The lists a continued study's settings take the union of (its earlier runs' and the new).
+UNION = ("examples", "targets", "methods", "cvar_targets", "populations", "sigmas",
+         "learning_rates")
+
+
+def differences(settings: dict, reference: dict) -> str | None:
+    """The settings that differ from ``reference`` (the full configuration, or the quick
+    one), as the table's first line says them; None when there are none."""
+    plain = lambda v: tuple(v) if isinstance(v, list) else v  # noqa: E731 (JSON's lists)
+    changed = {k: plain(v) for k, v in settings.items() if plain(v) != reference[k]}
+    if not changed:
+        return None
+    return (", ".join(f"{k} {v}" for k, v in changed.items()) + " (the full configuration: "
+            + ", ".join(f"{k} {FULL[k]}" for k in changed) + ")")
+
+
+def run_key(example, target, method, seed, objective, config) -> tuple:
+    return (example, target, method, seed, objective, config_label(config))
+
+
+def continued(out: pathlib.Path, settings: dict, command: str) -> dict:
+    """The record of the study in ``out`` (results.json), to add this command's runs to:
+    refused if it ran with other shared settings or on another CPU (its tuning clocks would
+    not compare); its lists of examples, targets, methods ... widened by this command's."""
+    path = out / "results.json"
+    if not path.exists():
+        _refuse(f"--resume: {path} does not exist")
+    record = json.loads(path.read_text())
+    for k in SHARED:
+        old, new = record["settings"][k], settings[k]
+        if (list(old) if isinstance(old, list) else old) != (
+                list(new) if isinstance(new, tuple) else new):
+            _refuse(f"--resume: {path} ran with {k} {old}, this command has {new}")
+    if record["cpu"] != cpu_name():
+        _refuse(f"--resume: {path} ran on {record['cpu']!r}, this machine is {cpu_name()!r}")
+    for k in UNION:
+        old = list(record["settings"].get(k) or ())
+        record["settings"][k] = old + [x for x in settings[k] if x not in old]
+    record["settings"]["seeds"] = max(record["settings"]["seeds"], settings["seeds"])
+    record["command"] = f"{record['command']}; then {command}"
+    record["sizes"] = differences(record["settings"], FULL)
+    return record
+
+
+def run_study(settings: dict, out: pathlib.Path, command: str, sizes: str | None,
+              resume: bool = False) -> dict:
     study = Study(settings)
     objectives = {"mean": tune_paper.OBJECTIVE,
                   "cvar": dataclasses.replace(tune_paper.OBJECTIVE, **CVAR)}
-    record = {"settings": settings, "df_settings": DF_SETTINGS, "hybrid": HYBRID,
-              "cvar": CVAR, "tail": TAIL,
-              "objective": dataclasses.asdict(tune_paper.OBJECTIVE),
-              "learning_rate": tune_paper.LEARNING_RATE, "defuzz": tune_paper.DEFUZZ,
-              "target_sets": tune_paper.TARGET_SETS, "test_seed": tune_paper.SEED,
-              "cpu": cpu_name(), "command": command, "sizes": sizes, "runs": []}
-    todo = plan(settings)
-    started = time.perf_counter()
+    record = continued(out, settings, command) if resume else {
+        "settings": settings, "df_settings": DF_SETTINGS, "hybrid": HYBRID,
+        "cvar": CVAR, "tail": TAIL,
+        "objective": dataclasses.asdict(tune_paper.OBJECTIVE),
+        "learning_rate": tune_paper.LEARNING_RATE, "defuzz": tune_paper.DEFUZZ,
+        "target_sets": tune_paper.TARGET_SETS, "test_seed": tune_paper.SEED,
+        "cpu": cpu_name(), "command": command, "sizes": sizes, "runs": []}
+    done = {run_key(r["example"], r["targets"], r["method"], r["seed"], r["objective"],
+                    r.get("config")) for r in record["runs"]}
+    todo = [t for t in plan(settings) if run_key(*t) not in done]
+    begun = time.perf_counter()
+    started = begun - record.get("total_s", 0.0)  # a continued study's total goes on
     for i, (example, target, method, seed, objective, config) in enumerate(todo):
         begin = time.perf_counter()
         stages = study.tune(example, target, method, seed, objectives[objective], config)
@@ -439,7 +492,7 @@ def run_study(settings: dict, out: pathlib.Path, command: str, sizes: str | None
         record["runs"].append(run_record(example, target, method, seed, stages, wall, points,
                                          objective, config))
         elapsed = time.perf_counter() - started
-        eta = elapsed / (i + 1) * (len(todo) - i - 1)
+        eta = (time.perf_counter() - begun) / (i + 1) * (len(todo) - i - 1)
         last = points[-1]["test"]
         print(f"[{i + 1}/{len(todo)}] {example} ({target}) {method} ({config_label(config)}) "
               f"seed {seed} {objective}: "
@@ -504,6 +557,9 @@ def main() -> None:
                         help="the gradient's batch sizes to sweep (default --batch)")
     parser.add_argument("--fractions", metavar="LIST",
                         help="fractions of the budget at which the bests are tested (0 ... 1)")
+    parser.add_argument("--resume", action="store_true",
+                        help="add this command's runs to the study in --out (same settings), "
+                             "skipping those it has")
     args = parser.parse_args()
     settings = dict(QUICK if args.quick else FULL)
     lists = {"examples": tune_paper.EXAMPLES, "targets": tuple(tune_paper.TARGET_SETS),
@@ -536,13 +592,11 @@ def main() -> None:
         if not (math.isfinite(args.budget) and args.budget > 0):
             _refuse(f"--budget is {args.budget!r}; expected seconds > 0")
         settings["budget"] = args.budget
-    reduced = {k: v for k, v in settings.items() if v != (QUICK if args.quick else FULL)[k]}
-    sizes = (", ".join(f"{k} {v}" for k, v in reduced.items()) + " (the full configuration: "
-             + ", ".join(f"{k} {FULL[k]}" for k in reduced) + ")") if reduced else None
+    sizes = differences(settings, QUICK if args.quick else FULL)
     out = pathlib.Path(args.out or (QUICK_OUT if args.quick else OUT))
     out.mkdir(parents=True, exist_ok=True)
     command = "python experiments/compare_methods.py " + " ".join(sys.argv[1:])
-    record = run_study(settings, out, command.strip(), sizes)
+    record = run_study(settings, out, command.strip(), sizes, args.resume)
     print(markdown_table(record["summary"], settings["fractions"]))
     print(f"total {record['total_s']:.0f} s")
 
