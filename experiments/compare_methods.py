@@ -310,6 +310,35 @@ def markdown_table(rows: list[dict], fractions) -> str:
     return "\n".join(lines) + "\n"
 
 
+def budget_table(rows: list[dict], example: str) -> str:
+    """One example at the whole budget: a row per method (its selected configuration), a
+    column per target set, each cell the median test MSE [min, max over seeds] and the
+    failures of all seeds' test runs; the lowest median of each column in bold."""
+    last = max(r["fraction"] for r in rows)
+    rows = [r for r in rows if r["selected"] and r["fraction"] == last
+            and r["example"] == example]
+    targets = sorted({r["targets"] for r in rows})
+    cells = {(r["method"], r["targets"]): r for r in rows}
+    best = {t: min((r["mse"]["median"] for r in rows if r["targets"] == t
+                    and r["mse"]["median"] is not None), default=None) for t in targets}
+    lines = [f"| {example}: method | "
+             + " | ".join(f"({t}) {tune_paper.TARGET_SETS[t]}" for t in targets) + " |",
+             "|---|" + "---|" * len(targets)]
+    for method in sorted({r["method"] for r in rows}, key=METHODS.index):
+        out = []
+        for t in targets:
+            r = cells.get((method, t))
+            if r is None:
+                out.append("–")
+                continue
+            text = _cell(r["mse"])
+            if r["mse"]["median"] is not None and r["mse"]["median"] == best[t]:
+                text = f"**{text}**"
+            out.append(f"{text} · {r['failures']}/{r['tested']}")
+        lines.append(f"| {method} | " + " | ".join(out) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def sweep_table(rows: list[dict]) -> str:
     """Every configuration of every method at the whole budget: the median best validation
     loss (what picks the selected one, marked) and the median test MSE [min, max]."""
@@ -393,6 +422,8 @@ def write_outputs(out: pathlib.Path, record: dict, figures: bool) -> None:
     outputs.write_json(out / "results.json", record)
     text = (f"Reduced run: {record['sizes']}\n\n" if record.get("sizes") else "") + \
         markdown_table(rows, s["fractions"])
+    for example in sorted({r["example"] for r in rows}):
+        text += "\n" + budget_table(rows, example)
     if len({(r["method"], r["config"]) for r in rows}) > len({r["method"] for r in rows}):
         text += "\nThe sweep, at the whole budget:\n\n" + sweep_table(rows)
     if any(r["objective"] == "cvar" for r in record["runs"]):
