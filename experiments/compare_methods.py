@@ -489,9 +489,12 @@ def continued(out: pathlib.Path, settings: dict, command: str) -> dict:
             _refuse(f"--resume: {path} ran with {k} {old}, this command has {new}")
     if record["cpu"] != cpu_name():
         _refuse(f"--resume: {path} ran on {record['cpu']!r}, this machine is {cpu_name()!r}")
+    order = {"examples": tune_paper.EXAMPLES, "targets": tuple(tune_paper.TARGET_SETS),
+             "methods": METHODS, "cvar_targets": tuple(tune_paper.TARGET_SETS)}
     for k in UNION:
         old = list(record["settings"].get(k) or ())
-        record["settings"][k] = old + [x for x in settings[k] if x not in old]
+        union = old + [x for x in settings[k] if x not in old]
+        record["settings"][k] = sorted(union, key=order[k].index) if k in order else union
     record["settings"]["seeds"] = max(record["settings"]["seeds"], settings["seeds"])
     record["command"] = f"{record['command']}; then {command}"
     record["sizes"] = differences(record["settings"], FULL)
