@@ -61,6 +61,9 @@ METHODS = ("gradient", "hybrid", *optimize.METHODS)
 # gradient from the search's best values for the rest (both stages with their own settings).
 HYBRID = {"search": "cmaes", "share": 0.5}
 DF_SETTINGS = {"population": 8, "sigma": 0.1}  # every derivative-free method's default
+# Each method's settings unless swept (gradient_batches None: the study's batch).
+UNSWEPT = {"populations": (DF_SETTINGS["population"],), "sigmas": (DF_SETTINGS["sigma"],),
+           "learning_rates": (tune_paper.LEARNING_RATE,), "gradient_batches": None}
 CVAR = {"cvar_fraction": 0.1, "cvar_weight": 1.0}
 TAIL = 0.1  # the worst fraction of the test set whose mean MSE is reported
 FULL = {"budget": 60.0, "batch": 8, "train_duration": 80.0, "validation_size": 128,
@@ -68,14 +71,11 @@ FULL = {"budget": 60.0, "batch": 8, "train_duration": 80.0, "validation_size": 1
         "fractions": (0.0, 0.25, 0.5, 1.0), "examples": tune_paper.EXAMPLES,
         "targets": tuple(tune_paper.TARGET_SETS),
         "methods": tuple(m for m in METHODS if m != "hybrid"), "cvar_targets": ("a",),
-        "populations": (DF_SETTINGS["population"],), "sigmas": (DF_SETTINGS["sigma"],),
-        "learning_rates": (tune_paper.LEARNING_RATE,), "gradient_batches": None}
+        **UNSWEPT}
 QUICK = {"budget": 3.0, "batch": 2, "train_duration": 20.0, "validation_size": 8,
          "test_size": 8, "seeds": 1, "gradient_validate_every": 2, "search_validate_every": 2,
          "fractions": (0.0, 0.5, 1.0), "examples": ("tanh",), "targets": ("a",),
-         "methods": ("gradient", "csa", "random"), "cvar_targets": ("a",),
-         "populations": (DF_SETTINGS["population"],), "sigmas": (DF_SETTINGS["sigma"],),
-         "learning_rates": (tune_paper.LEARNING_RATE,), "gradient_batches": None}
+         "methods": ("gradient", "csa", "random"), "cvar_targets": ("a",), **UNSWEPT}
 OUT = "experiments/results/compare"
 QUICK_OUT = "experiments/results/compare-quick"  # untracked: a smoke run's output
 
@@ -120,9 +120,8 @@ class Study:
         if method != "hybrid":
             return [self._stage(example, self.bases[example], target, method, seed, objective,
                                 config, budget)]
-        search = {"population": DF_SETTINGS["population"], "sigma": DF_SETTINGS["sigma"]}
         first = self._stage(example, self.bases[example], target, HYBRID["search"], seed,
-                            objective, search, HYBRID["share"] * budget)
+                            objective, DF_SETTINGS, HYBRID["share"] * budget)
         second = self._stage(example, first.scenario(), target, "gradient", seed, objective,
                              config, (1.0 - HYBRID["share"]) * budget)
         return [first, second]
@@ -451,6 +450,9 @@ def plan(settings: dict) -> list[tuple]:
     return runs
 
 
+# The named lists' choices, in their order (the flags' allowed values).
+CHOICES = {"examples": tune_paper.EXAMPLES, "targets": tuple(tune_paper.TARGET_SETS),
+           "methods": METHODS, "cvar_targets": tuple(tune_paper.TARGET_SETS)}
 # What every run of one study shares: a study continued with --resume must keep them.
 SHARED = ("budget", "batch", "train_duration", "validation_size", "test_size",
           "gradient_validate_every", "search_validate_every", "fractions")
@@ -459,11 +461,15 @@ UNION = ("examples", "targets", "methods", "cvar_targets", "populations", "sigma
          "learning_rates")
 
 
+def _plain(value):
+    """A setting as the script holds it: JSON's lists back to tuples."""
+    return tuple(value) if isinstance(value, list) else value
+
+
 def differences(settings: dict, reference: dict) -> str | None:
     """The settings that differ from ``reference`` (the full configuration, or the quick
     one), as the table's first line says them; None when there are none."""
-    plain = lambda v: tuple(v) if isinstance(v, list) else v  # noqa: E731 (JSON's lists)
-    changed = {k: plain(v) for k, v in settings.items() if plain(v) != reference[k]}
+    changed = {k: _plain(v) for k, v in settings.items() if _plain(v) != reference[k]}
     if not changed:
         return None
     return (", ".join(f"{k} {v}" for k, v in changed.items()) + " (the full configuration: "
@@ -484,17 +490,14 @@ def continued(out: pathlib.Path, settings: dict, command: str) -> dict:
     record = json.loads(path.read_text())
     for k in SHARED:
         old, new = record["settings"][k], settings[k]
-        if (list(old) if isinstance(old, list) else old) != (
-                list(new) if isinstance(new, tuple) else new):
+        if _plain(old) != _plain(new):
             _refuse(f"--resume: {path} ran with {k} {old}, this command has {new}")
     if record["cpu"] != cpu_name():
         _refuse(f"--resume: {path} ran on {record['cpu']!r}, this machine is {cpu_name()!r}")
-    order = {"examples": tune_paper.EXAMPLES, "targets": tuple(tune_paper.TARGET_SETS),
-             "methods": METHODS, "cvar_targets": tuple(tune_paper.TARGET_SETS)}
     for k in UNION:
         old = list(record["settings"].get(k) or ())
         union = old + [x for x in settings[k] if x not in old]
-        record["settings"][k] = sorted(union, key=order[k].index) if k in order else union
+        record["settings"][k] = sorted(union, key=CHOICES[k].index) if k in CHOICES else union
     record["settings"]["seeds"] = max(record["settings"]["seeds"], settings["seeds"])
     record["command"] = f"{record['command']}; then {command}"
     record["sizes"] = differences(record["settings"], FULL)
@@ -596,9 +599,7 @@ def main() -> None:
                              "skipping those it has")
     args = parser.parse_args()
     settings = dict(QUICK if args.quick else FULL)
-    lists = {"examples": tune_paper.EXAMPLES, "targets": tuple(tune_paper.TARGET_SETS),
-             "methods": METHODS, "cvar_targets": tuple(tune_paper.TARGET_SETS)}
-    for name, allowed in lists.items():
+    for name, allowed in CHOICES.items():
         value = getattr(args, name)
         if value is not None:
             settings[name] = _names(value, allowed, "--" + name.replace("_", "-"))

@@ -59,15 +59,15 @@ def statistics(grads: np.ndarray, mse: np.ndarray, batch: int) -> dict:
     ok = np.isfinite(mse)
     g = grads[ok]
     mean = g.mean(axis=0)
+    size = np.linalg.norm(mean)
     spread = np.trace(np.cov(g, rowvar=False)) if len(g) > 1 else float("nan")
-    norms = np.linalg.norm(g, axis=1) / np.linalg.norm(mean)
-    cosines = [float(np.dot(b.mean(axis=0), mean)
-                     / (np.linalg.norm(b.mean(axis=0)) * np.linalg.norm(mean)))
-               for b in np.split(g[: len(g) // batch * batch], len(g) // batch)]
+    norms = np.linalg.norm(g, axis=1) / size
+    means = g[: len(g) // batch * batch].reshape(-1, batch, g.shape[1]).mean(axis=1)
+    cosines = means @ mean / (np.linalg.norm(means, axis=1) * size)
     return {"realisations": int(ok.sum()), "diverged": int((~ok).sum()),
-            "mse_mean": float(mse[ok].mean()), "mean_gradient_norm": float(np.linalg.norm(mean)),
-            f"snr_{batch}": float(np.linalg.norm(mean) / np.sqrt(spread / batch)),
-            f"cosine_{batch}": float(np.median(cosines)) if cosines else None,
+            "mse_mean": float(mse[ok].mean()), "mean_gradient_norm": float(size),
+            f"snr_{batch}": float(size / np.sqrt(spread / batch)),
+            f"cosine_{batch}": float(np.median(cosines)) if len(cosines) else None,
             "norm_ratio_median": float(np.median(norms)), "norm_ratio_max": float(norms.max())}
 
 
@@ -78,6 +78,9 @@ def main() -> None:
     parser.add_argument("--examples", default=",".join(tune_paper.EXAMPLES))
     parser.add_argument("--out", default=OUT)
     args = parser.parse_args()
+    if args.realisations < BATCH:
+        parser.error(f"--realisations is {args.realisations}; expected at least {BATCH} (one "
+                     "batch)")
     horizons = [float(h) for h in args.horizons.split(",") if h]
     rows = []
     for example in [e for e in args.examples.split(",") if e]:
