@@ -357,15 +357,18 @@ def sweep_table(rows: list[dict]) -> str:
 
 def cvar_table(runs: list[dict]) -> str:
     """Mean-MSE against CVaR tuning of the gradient, at the whole budget: the test's mean MSE
-    and its worst 10 %'s mean, median [min, max] over the seeds, and the failures."""
+    and its worst 10 %'s mean, median [min, max] over the seeds, and the failures; the
+    mean-MSE runs compared are those with the CVaR runs' configuration (learning rate, batch)."""
     lines = ["| example | targets | tuned on | seeds | test MSE mean [m²] | "
              f"mean of the worst {TAIL:.0%} [m²] | failures |", "|---|---|---|---|---|---|---|"]
-    pairs = sorted({(r["example"], r["targets"]) for r in runs if r["objective"] == "cvar"})
-    for example, target in pairs:
+    cvar = {(r["example"], r["targets"]): config_label(r.get("config"))
+            for r in runs if r["objective"] == "cvar"}
+    for (example, target), config in sorted(cvar.items()):
         for objective in ("mean", "cvar"):
             chosen = [r["points"][-1]["test"] for r in runs
-                      if (r["example"], r["targets"], r["method"], r["objective"])
-                      == (example, target, "gradient", objective)]
+                      if (r["example"], r["targets"], r["method"], r["objective"],
+                          config_label(r.get("config")))
+                      == (example, target, "gradient", objective, config)]
             if not chosen:
                 continue
             label = "mean MSE" if objective == "mean" else (
