@@ -92,8 +92,8 @@ def test_a_batch_past_16384_lanes_equals_the_same_realisations_in_a_small_batch(
     """XLA:CPU in JAX 0.10.2 miscompiles some reductions once an array passes 16,384 rows
     (jax-ml/jax#39103: a vmapped matrix-vector product followed by a sum returns wrong values
     from there on, silently). A Monte Carlo batch is that large; its realisations, drawn and
-    run there, must be those of a small batch: equal to the last bit, since each lane's
-    arithmetic is its own."""
+    run there, must be those of a small batch, to rounding: each lane's arithmetic is its own,
+    and only XLA's vectorisation differs between the two sizes (that bug is off by percents)."""
     base = paper_scenario("tanh", "fuzzy", duration=2.5)
     spec = jaxauv.uncertainty.spec_from_table(None, base)
     n = 16_400
@@ -103,16 +103,17 @@ def test_a_batch_past_16384_lanes_equals_the_same_realisations_in_a_small_batch(
         for a, b in zip(jax.tree_util.tree_leaves(big), jax.tree_util.tree_leaves(small),
                         strict=True):
             if np.ndim(a):
-                np.testing.assert_array_equal(np.asarray(a)[start:start + 4], np.asarray(b))
+                np.testing.assert_allclose(np.asarray(a)[start:start + 4], np.asarray(b),
+                                           rtol=1e-12, atol=0)
     runs = jaxauv.simulate_batch(big, record=False)
     assert not np.asarray(runs.status.diverged).any()
     for start in (0, 16_380, n - 4):
         small, _ = jaxauv.sample_scenarios(base, spec, 7, 4, start=start)
         alone = jaxauv.simulate_batch(small, record=False)
         for name in ("mse", "mae", "max_error", "control_effort"):
-            np.testing.assert_array_equal(
+            np.testing.assert_allclose(
                 np.asarray(getattr(runs, name))[start:start + 4], np.asarray(getattr(alone, name)),
-                err_msg=f"{name} of realisations {start}..{start + 3}")
+                rtol=1e-12, atol=0, err_msg=f"{name} of realisations {start}..{start + 3}")
 
 
 def test_shared_and_batched_leaves_give_the_same_batch():
