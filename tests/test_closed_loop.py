@@ -98,8 +98,10 @@ def test_a_batch_past_16384_lanes_equals_the_same_realisations_in_a_small_batch(
     spec = jaxauv.uncertainty.spec_from_table(None, base)
     n = 16_400
     big, _ = jaxauv.sample_scenarios(base, spec, 7, n)
-    for start in (0, 16_380, n - 4):  # below, across and past the 16,384th lane
-        small, _ = jaxauv.sample_scenarios(base, spec, 7, 4, start=start)
+    # Four realisations below, across and past the 16,384th lane, drawn on their own.
+    smalls = {start: jaxauv.sample_scenarios(base, spec, 7, 4, start=start)[0]
+              for start in (0, 16_380, n - 4)}
+    for start, small in smalls.items():
         for a, b in zip(jax.tree_util.tree_leaves(big), jax.tree_util.tree_leaves(small),
                         strict=True):
             if np.ndim(a):
@@ -107,8 +109,7 @@ def test_a_batch_past_16384_lanes_equals_the_same_realisations_in_a_small_batch(
                                            rtol=1e-12, atol=0)
     runs = jaxauv.simulate_batch(big, record=False)
     assert not np.asarray(runs.status.diverged).any()
-    for start in (0, 16_380, n - 4):
-        small, _ = jaxauv.sample_scenarios(base, spec, 7, 4, start=start)
+    for start, small in smalls.items():
         alone = jaxauv.simulate_batch(small, record=False)
         for name in ("mse", "mae", "max_error", "control_effort"):
             np.testing.assert_allclose(
