@@ -20,9 +20,11 @@ nonlinear damping) is a change of ``jaxauv.plant.dynamics`` and of ``PlantParams
 
 PyTrees
 -------
-Every component is a PyTree, in practice a frozen dataclass registered with
-``jax.tree_util.register_dataclass`` (``jaxauv.pytree_dataclass`` does both;
-``equinox.Module`` and ``flax.struct.dataclass`` work too). Its *traced leaves* are the
+Every component is a PyTree, in practice a frozen dataclass registered as a custom node
+(``jaxauv.pytree_dataclass`` does both; ``equinox.Module`` works too). Not with
+``jax.tree_util.register_dataclass`` (nor ``flax.struct.dataclass``, which uses it): in jax
+0.10 the tree structures of two such types with as many fields compare equal, and ``jit``
+may then run the program compiled for one on the other. A component's *traced leaves* are the
 numbers a batch may vary and ``jax.grad`` may differentiate (gains, coefficients,
 geometry); its *static fields* (``jaxauv.static_field()``, i.e. ``dataclasses.field(
 metadata={"static": True})``) are choices that fix the compiled program (a method name, a

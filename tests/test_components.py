@@ -115,3 +115,28 @@ def test_batch_equals_single_runs(case):
             assert not off.any(), (case, name, i, "first sample off", int(np.argmax(off)))
     # Members differ, so a batch that copied one member into all would fail above.
     assert not np.allclose(batch.state[0], batch.state[1])
+
+
+def test_different_components_have_different_tree_structures():
+    """``jit`` finds a call's compiled program by its arguments' tree structure, so two
+    scenarios whose components differ in type must not have equal structures. Built with
+    ``jax.tree_util.register_dataclass`` they did, in jax 0.10, for types with as many fields
+    (``TanhPath`` and ``HelixPath``): their structures compared equal while their hashes
+    differed, so a helix run could find and run the tanh program (docs/reliability.md, "One
+    program per type")."""
+    structures = {case: jax.tree_util.tree_structure(make()) for case, (_, make) in CASES.items()}
+    for a, ta in structures.items():
+        for b, tb in structures.items():
+            # A structure's text names its types and static values.
+            assert (ta == tb) == (str(ta) == str(tb)), (a, b)
+    assert structures["path.tanh"] != structures["path.helix"]
+
+    @jaxauv.pytree_dataclass
+    class Double:
+        x: jax.Array
+
+    @jaxauv.pytree_dataclass
+    class Triple:
+        y: jax.Array
+
+    assert jax.tree_util.tree_structure(Double(1.0)) != jax.tree_util.tree_structure(Triple(1.0))
