@@ -39,12 +39,12 @@ def pytree_dataclass(cls: type[T]) -> type[T]:
     data = tuple(f.name for f in fields if not f.metadata.get("static", False))
     keys = tuple(jax.tree_util.GetAttrKey(name) for name in data)
 
-    def flatten_with_keys(obj):
-        return ([(k, getattr(obj, n)) for k, n in zip(keys, data, strict=True)],
-                tuple(getattr(obj, n) for n in meta))
-
     def flatten(obj):
         return [getattr(obj, n) for n in data], tuple(getattr(obj, n) for n in meta)
+
+    def flatten_with_keys(obj):
+        children, static = flatten(obj)
+        return list(zip(keys, children, strict=True)), static
 
     def unflatten(static, children):
         return cls(**dict(zip(data, children, strict=True)), **dict(zip(meta, static, strict=True)))

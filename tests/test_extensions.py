@@ -16,7 +16,8 @@ from jaxauv.scenario import stack
 N_SAMPLES = 300  # 15 s at T = 0.05 s
 
 
-# The public helpers a researcher's component is written with (any registered PyTree works).
+# The public helpers a researcher's component is written with (any PyTree registered as a
+# custom node works too; not register_dataclass, see jaxauv.interfaces, "PyTrees").
 pytree, static = jaxauv.pytree_dataclass, jaxauv.static_field
 
 
