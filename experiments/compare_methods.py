@@ -46,6 +46,7 @@ import sys
 import time
 
 import numpy as np
+import optax
 import tune_paper  # sets float64 before jax is used
 
 import optimize
@@ -63,7 +64,13 @@ HYBRID = {"search": "cmaes", "share": 0.5}
 DF_SETTINGS = {"population": 8, "sigma": 0.1}  # every derivative-free method's default
 # Each method's settings unless swept (gradient_batches None: the study's batch).
 UNSWEPT = {"populations": (DF_SETTINGS["population"],), "sigmas": (DF_SETTINGS["sigma"],),
-           "learning_rates": (tune_paper.LEARNING_RATE,), "gradient_batches": None}
+           "learning_rates": (tune_paper.LEARNING_RATE,), "gradient_batches": None,
+           "lr_schedules": ("constant",), "segments": (0,)}
+# The gradient's learning-rate schedules: "constant", or "cosine", a cosine decay to
+# ``alpha`` times the rate over ``decay_steps`` steps and constant after (100 steps: what the
+# constant rate's runs took in 60 s on (c)).
+COSINE = {"decay_steps": 100, "alpha": 0.1}
+SCHEDULES = ("constant", "cosine")
 CVAR = {"cvar_fraction": 0.1, "cvar_weight": 1.0}
 TAIL = 0.1  # the worst fraction of the test set whose mean MSE is reported
 FULL = {"budget": 60.0, "batch": 8, "train_duration": 80.0, "validation_size": 128,
@@ -137,9 +144,10 @@ class Study:
         targets = tune_paper.TARGET_SETS[target]
         if method == "gradient":
             return optimize.tune(
-                base, targets, objective, optimize.default_optimizer(config["learning_rate"]),
+                base, targets, objective, optimize.default_optimizer(learning_rate(config)),
                 seed, steps=MAX_STEPS, batch_size=config["batch"],
-                validation_every=s["gradient_validate_every"], **common)
+                validation_every=s["gradient_validate_every"],
+                segment=config.get("segment"), **common)
         return optimize.tune_derivative_free(
             base, targets, objective, seed, method=method, generations=MAX_STEPS,
             batch_size=s["batch"], validation_every=s["search_validate_every"],
@@ -190,21 +198,47 @@ def staged_history(stages: list[optimize.TuneResult]) -> list[tuple[int, dict]]:
 
 def configurations(method: str, settings: dict) -> list[dict]:
     """The settings a method is run with: the gradient's (and the hybrid's gradient stage's)
-    learning rates x batch sizes, a derivative-free method's populations x initial step sizes
-    (one each unless swept)."""
+    learning rates x batch sizes x learning-rate schedules x truncations, a derivative-free
+    method's populations x initial step sizes (one each unless swept). A gradient
+    configuration names its schedule and truncation only where they are not the defaults
+    (constant; the whole horizon)."""
     if method in ("gradient", "hybrid"):  # the hybrid's gradient stage
-        return [{"learning_rate": lr, "batch": b} for lr in settings["learning_rates"]
-                for b in settings["gradient_batches"] or (settings["batch"],)]
+        out = []
+        for lr in settings["learning_rates"]:
+            for b in settings["gradient_batches"] or (settings["batch"],):
+                for schedule in settings.get("lr_schedules") or ("constant",):
+                    for segment in settings.get("segments") or (0,):
+                        config = {"learning_rate": lr, "batch": b}
+                        if schedule != "constant":
+                            config["schedule"] = schedule
+                        if segment:
+                            config["segment"] = segment
+                        out.append(config)
+        return out
     return [{"population": p, "sigma": sg} for p in settings["populations"]
             for sg in settings["sigmas"]]
 
 
+def learning_rate(config: dict):
+    """A gradient configuration's learning rate: a number, or an optax schedule."""
+    if config.get("schedule", "constant") == "cosine":
+        return optax.cosine_decay_schedule(config["learning_rate"], COSINE["decay_steps"],
+                                           COSINE["alpha"])
+    return config["learning_rate"]
+
+
 def config_label(config: dict | None) -> str:
-    """A run's configuration in a table cell ('lr 0.05, B 8' or 'pop 8, σ 0.1')."""
+    """A run's configuration in a table cell ('lr 0.05, B 8', 'lr 0.1, B 8, cosine, segment
+    400' or 'pop 8, σ 0.1')."""
     if not config:
         return "default"
     if "learning_rate" in config:
-        return f"lr {config['learning_rate']:g}, B {config['batch']}"
+        label = f"lr {config['learning_rate']:g}, B {config['batch']}"
+        if "schedule" in config:
+            label += f", {config['schedule']}"
+        if "segment" in config:
+            label += f", segment {config['segment']}"
+        return label
     return f"pop {config['population']}, σ {config['sigma']:g}"
 
 
@@ -455,13 +489,14 @@ def plan(settings: dict) -> list[tuple]:
 
 # The named lists' choices, in their order (the flags' allowed values).
 CHOICES = {"examples": tune_paper.EXAMPLES, "targets": tuple(tune_paper.TARGET_SETS),
-           "methods": METHODS, "cvar_targets": tuple(tune_paper.TARGET_SETS)}
+           "methods": METHODS, "cvar_targets": tuple(tune_paper.TARGET_SETS),
+           "lr_schedules": SCHEDULES}
 # What every run of one study shares: a study continued with --resume must keep them.
 SHARED = ("budget", "batch", "train_duration", "validation_size", "test_size",
           "gradient_validate_every", "search_validate_every", "fractions")
 # The lists a continued study's settings take the union of (its earlier runs' and the new).
 UNION = ("examples", "targets", "methods", "cvar_targets", "populations", "sigmas",
-         "learning_rates")
+         "learning_rates", "lr_schedules", "segments")
 
 
 def _plain(value):
@@ -595,6 +630,12 @@ def main() -> None:
                              f"{tune_paper.LEARNING_RATE})")
     parser.add_argument("--gradient-batches", metavar="LIST",
                         help="the gradient's batch sizes to sweep (default --batch)")
+    parser.add_argument("--lr-schedules", metavar="LIST",
+                        help=f"the gradient's learning-rate schedules to sweep, of "
+                             f"{', '.join(SCHEDULES)} (default constant)")
+    parser.add_argument("--segments", metavar="LIST",
+                        help="the gradient's truncations to sweep, in samples (0: the whole "
+                             "horizon, the default)")
     parser.add_argument("--fractions", metavar="LIST",
                         help="fractions of the budget at which the bests are tested (0 ... 1)")
     parser.add_argument("--resume", action="store_true",
@@ -617,6 +658,14 @@ def main() -> None:
         value = getattr(args, name)
         if value is not None:
             settings[name] = _numbers(value, kind, "--" + name.replace("_", "-"))
+    if args.segments is not None:
+        try:
+            segments = tuple(int(x) for x in args.segments.split(",") if x)
+        except ValueError:
+            segments = ()
+        if not segments or min(segments) < 0:
+            _refuse(f"--segments is {args.segments!r}; expected integers >= 0, comma-separated")
+        settings["segments"] = segments
     if args.fractions is not None:
         try:
             fractions = tuple(sorted(float(x) for x in args.fractions.split(",") if x))

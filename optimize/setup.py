@@ -52,11 +52,13 @@ def _validation_template(n: int) -> dict:
     return out
 
 
-def default_optimizer(learning_rate: float = 0.05, max_consecutive_errors: int = 5):
+def default_optimizer(learning_rate: float | optax.Schedule = 0.05,
+                      max_consecutive_errors: int = 5):
     """Adam on the raw parameters with global-norm clipping, skipping non-finite updates.
 
     The raw parameters are mostly logarithms, so ``learning_rate`` is roughly the relative
-    change of a gain per step. ``optax.apply_if_finite`` drops an update whose gradient is not
+    change of a gain per step; an optax schedule (a function of the step count) gives it per
+    step. ``optax.apply_if_finite`` drops an update whose gradient is not
     finite (the state is kept) and gives up after ``max_consecutive_errors`` in a row.
     """
     inner = optax.chain(optax.clip_by_global_norm(1.0), optax.adam(learning_rate))

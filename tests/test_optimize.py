@@ -90,6 +90,33 @@ def test_bad_fuzzy_parameters_are_refused_with_the_key(fuzzy, words):
         assert word in str(err.value), (word, str(err.value))
 
 
+def test_default_optimizer_takes_a_learning_rate_schedule():
+    """A schedule's rate applies step by step: its steps equal those of constant rates at the
+    schedule's values, and the checkpoint's optimizer digest tells it from either."""
+    import optax
+
+    params = {"x": jnp.array([0.5, -1.0, 2.0])}
+    grad = {"x": jnp.array([0.3, -0.2, 1e-3])}
+    schedule = optax.cosine_decay_schedule(0.1, decay_steps=4, alpha=0.1)
+    scheduled = optimize.default_optimizer(schedule)
+    state = scheduled.init(params)
+    steps = []
+    for _ in range(2):
+        updates, state = scheduled.update(grad, state, params)
+        steps.append(np.asarray(updates["x"]))
+    for k, step in enumerate(steps):
+        constant = optimize.default_optimizer(float(schedule(k)))
+        c_state = constant.init(params)
+        for _ in range(k + 1):
+            c_updates, c_state = constant.update(grad, c_state, params)
+        np.testing.assert_allclose(step, np.asarray(c_updates["x"]), rtol=1e-12)
+    assert float(schedule(1)) < 0.1
+    digests = {optimize.setup.optimizer_digest(o, params)
+               for o in (scheduled, optimize.default_optimizer(0.1),
+                         optimize.default_optimizer(float(schedule(1))))}
+    assert len(digests) == 3
+
+
 def test_gaussian_widths_are_accepted_and_must_be_positive():
     widths = [[0.05] * 7, [0.2] * 7]
     full = validate(_fuzzy_config(family="gaussian", input_widths=widths))
