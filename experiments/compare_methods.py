@@ -21,7 +21,8 @@ The examples, target sets, objective, defuzzifier, training uncertainty, learnin
 test stream are tune_paper.py's (imported from it). Each derivative-free method runs with
 the population and initial step size of DF_SETTINGS, the gradient with tune_paper.py's
 learning rate and the study's batch, unless swept: ``--populations`` x ``--sigmas`` for every
-derivative-free method, ``--learning-rates`` x ``--gradient-batches`` for the gradient. Of a
+derivative-free method, ``--learning-rates`` x ``--gradient-batches`` x ``--lr-schedules`` x
+``--segments`` (truncated backpropagation) for the gradient. Of a
 swept method, the configuration with the lowest median validation loss at the whole budget is
 the one in the main table and the figure (the test set plays no part in the choice); every
 configuration is in the sweep table. Writes results.json, table.md and test_mse_vs_time.png
