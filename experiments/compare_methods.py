@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import json
 import math
 import pathlib
@@ -205,16 +206,15 @@ def configurations(method: str, settings: dict) -> list[dict]:
     (constant; the whole horizon)."""
     if method in ("gradient", "hybrid"):  # the hybrid's gradient stage
         out = []
-        for lr in settings["learning_rates"]:
-            for b in settings["gradient_batches"] or (settings["batch"],):
-                for schedule in settings.get("lr_schedules") or ("constant",):
-                    for segment in settings.get("segments") or (0,):
-                        config = {"learning_rate": lr, "batch": b}
-                        if schedule != "constant":
-                            config["schedule"] = schedule
-                        if segment:
-                            config["segment"] = segment
-                        out.append(config)
+        for lr, b, schedule, segment in itertools.product(
+                settings["learning_rates"], settings["gradient_batches"] or (settings["batch"],),
+                settings["lr_schedules"], settings["segments"]):
+            config = {"learning_rate": lr, "batch": b}
+            if schedule != "constant":
+                config["schedule"] = schedule
+            if segment:
+                config["segment"] = segment
+            out.append(config)
         return out
     return [{"population": p, "sigma": sg} for p in settings["populations"]
             for sg in settings["sigmas"]]
@@ -597,14 +597,16 @@ def _names(text: str, allowed, flag: str) -> tuple:
     return names
 
 
-def _numbers(text: str, kind, flag: str) -> tuple:
-    """A comma-separated list of positive numbers of ``kind``, or a refusal."""
+def _numbers(text: str, kind, flag: str, zero: bool = False) -> tuple:
+    """A comma-separated list of positive numbers of ``kind`` (``zero``: or zero), or a
+    refusal."""
     try:
         values = tuple(kind(x) for x in text.split(",") if x)
     except ValueError:
         values = ()
-    if not values or not all(math.isfinite(v) and v > 0 for v in values):
-        _refuse(f"{flag} is {text!r}; expected {kind.__name__} values > 0, comma-separated")
+    if not values or not all(math.isfinite(v) and (v > 0 or zero and v == 0) for v in values):
+        bound = ">= 0" if zero else "> 0"
+        _refuse(f"{flag} is {text!r}; expected {kind.__name__} values {bound}, comma-separated")
     return values
 
 
@@ -655,18 +657,11 @@ def main() -> None:
                 _refuse(f"--{name.replace('_', '-')} is {value}; expected an integer >= {lo}")
             settings[name] = value
     for name, kind in (("populations", int), ("sigmas", float), ("learning_rates", float),
-                       ("gradient_batches", int)):
+                       ("gradient_batches", int), ("segments", int)):
         value = getattr(args, name)
         if value is not None:
-            settings[name] = _numbers(value, kind, "--" + name.replace("_", "-"))
-    if args.segments is not None:
-        try:
-            segments = tuple(int(x) for x in args.segments.split(",") if x)
-        except ValueError:
-            segments = ()
-        if not segments or min(segments) < 0:
-            _refuse(f"--segments is {args.segments!r}; expected integers >= 0, comma-separated")
-        settings["segments"] = segments
+            settings[name] = _numbers(value, kind, "--" + name.replace("_", "-"),
+                                      zero=name == "segments")
     if args.fractions is not None:
         try:
             fractions = tuple(sorted(float(x) for x in args.fractions.split(",") if x))

@@ -17,6 +17,7 @@ import hypothesis.strategies as st
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 import pytest
 from conftest import tree_allclose
 from hypothesis import given, settings
@@ -93,8 +94,6 @@ def test_bad_fuzzy_parameters_are_refused_with_the_key(fuzzy, words):
 def test_default_optimizer_takes_a_learning_rate_schedule():
     """A schedule's rate applies step by step: its steps equal those of constant rates at the
     schedule's values, and the checkpoint's optimizer digest tells it from either."""
-    import optax
-
     params = {"x": jnp.array([0.5, -1.0, 2.0])}
     grad = {"x": jnp.array([0.3, -0.2, 1e-3])}
     schedule = optax.cosine_decay_schedule(0.1, decay_steps=4, alpha=0.1)
