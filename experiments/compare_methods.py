@@ -18,11 +18,15 @@ test realisations by the mean MSE and by the mean of the worst 10 %.
         --budget 30 --test-size 128 --out experiments/results/compare   # a reduced run
 
 The examples, target sets, objective, defuzzifier, training uncertainty, learning rate and the
-test stream are tune_paper.py's (imported from it). Each derivative-free method runs with
+test stream are tune_paper.py's (imported from it); ``--defuzz`` tunes with another
+defuzzifier, ``--test-defuzz`` runs the held-out test with another (a Mamdani centroid for
+values tuned on the centre-of-sets surrogate). Each derivative-free method runs with
 the population and initial step size of DF_SETTINGS, the gradient with tune_paper.py's
 learning rate and the study's batch, unless swept: ``--populations`` x ``--sigmas`` for every
 derivative-free method, ``--learning-rates`` x ``--gradient-batches`` x ``--lr-schedules`` x
-``--segments`` (truncated backpropagation) for the gradient. Of a
+``--segments`` (truncated backpropagation) x ``--clips`` (the gradient's clipping) for the
+gradient, and for the hybrid (a search, then the gradient) also ``--hybrid-searches`` x
+``--hybrid-shares``. Of a
 swept method, the configuration with the lowest median validation loss at the whole budget is
 the one in the main table and the figure (the test set plays no part in the choice); every
 configuration is in the sweep table. Writes results.json, table.md and test_mse_vs_time.png
@@ -53,6 +57,7 @@ import tune_paper  # sets float64 before jax is used
 
 import optimize
 from jaxauv import outputs
+from jaxauv.fuzzy import DEFUZZ_METHODS
 from jaxauv.plots import figure
 from jaxauv.scenario import paper_scenario
 from jaxauv.uncertainty import default_uncertainty
@@ -61,13 +66,17 @@ from optimize.training import MAX_STEPS
 
 METHODS = ("gradient", "hybrid", *optimize.METHODS)
 # The hybrid: a derivative-free search for the first ``share`` of the budget, then the
-# gradient from the search's best values for the rest (both stages with their own settings).
+# gradient from the search's best values for the rest (both stages with their own settings);
+# these are its defaults, swept by --hybrid-searches, --hybrid-shares and, for the search,
+# --populations x --sigmas.
 HYBRID = {"search": "cmaes", "share": 0.5}
 DF_SETTINGS = {"population": 8, "sigma": 0.1}  # every derivative-free method's default
+CLIP = 1.0  # the global norm optimize.default_optimizer clips the gradient to
 # Each method's settings unless swept (gradient_batches None: the study's batch).
 UNSWEPT = {"populations": (DF_SETTINGS["population"],), "sigmas": (DF_SETTINGS["sigma"],),
            "learning_rates": (tune_paper.LEARNING_RATE,), "gradient_batches": None,
-           "lr_schedules": ("constant",), "segments": (0,)}
+           "lr_schedules": ("constant",), "segments": (0,), "clips": (CLIP,),
+           "hybrid_searches": (HYBRID["search"],), "hybrid_shares": (HYBRID["share"],)}
 # The gradient's learning-rate schedules: "constant", or "cosine", a cosine decay to
 # ``alpha`` times the rate over ``decay_steps`` steps and constant after (100 steps: what the
 # constant rate's runs took in 60 s on (c)).
@@ -80,11 +89,12 @@ FULL = {"budget": 60.0, "batch": 8, "train_duration": 80.0, "validation_size": 1
         "fractions": (0.0, 0.25, 0.5, 1.0), "examples": tune_paper.EXAMPLES,
         "targets": tuple(tune_paper.TARGET_SETS),
         "methods": tuple(m for m in METHODS if m != "hybrid"), "cvar_targets": ("a",),
-        **UNSWEPT}
+        "defuzz": tune_paper.DEFUZZ, "test_defuzz": tune_paper.DEFUZZ, **UNSWEPT}
 QUICK = {"budget": 3.0, "batch": 2, "train_duration": 20.0, "validation_size": 8,
          "test_size": 8, "seeds": 1, "gradient_validate_every": 2, "search_validate_every": 2,
          "fractions": (0.0, 0.5, 1.0), "examples": ("tanh",), "targets": ("a",),
-         "methods": ("gradient", "csa", "random"), "cvar_targets": ("a",), **UNSWEPT}
+         "methods": ("gradient", "csa", "random"), "cvar_targets": ("a",),
+         "defuzz": tune_paper.DEFUZZ, "test_defuzz": tune_paper.DEFUZZ, **UNSWEPT}
 OUT = "experiments/results/compare"
 QUICK_OUT = "experiments/results/compare-quick"  # untracked: a smoke run's output
 
@@ -115,7 +125,7 @@ class Study:
 
     def __init__(self, settings: dict):
         self.settings = settings
-        self.bases = {e: prepare_scenario(paper_scenario(e, "fuzzy"), tune_paper.DEFUZZ,
+        self.bases = {e: prepare_scenario(paper_scenario(e, "fuzzy"), settings["defuzz"],
                                           dense_rules=True) for e in settings["examples"]}
         self.test_key = stream_key(tune_paper.SEED, TEST_STREAM)
         self.untuned: dict[str, dict] = {}  # per example: every run's step 0 is the same
@@ -129,10 +139,11 @@ class Study:
         if method != "hybrid":
             return [self._stage(example, self.bases[example], target, method, seed, objective,
                                 config, budget)]
-        first = self._stage(example, self.bases[example], target, HYBRID["search"], seed,
-                            objective, DF_SETTINGS, HYBRID["share"] * budget)
+        search, share = hybrid_search(config)
+        first = self._stage(example, self.bases[example], target, search["method"], seed,
+                            objective, search, share * budget)
         second = self._stage(example, first.scenario(), target, "gradient", seed, objective,
-                             config, (1.0 - HYBRID["share"]) * budget)
+                             config, (1.0 - share) * budget)
         return [first, second]
 
     def _stage(self, example: str, base, target: str, method: str, seed: int,
@@ -146,7 +157,7 @@ class Study:
         targets = tune_paper.TARGET_SETS[target]
         if method == "gradient":
             return optimize.tune(
-                base, targets, objective, optimize.default_optimizer(learning_rate(config)),
+                base, targets, objective, gradient_optimizer(config),
                 seed, steps=MAX_STEPS, batch_size=config["batch"],
                 validation_every=s["gradient_validate_every"],
                 segment=config.get("segment"), **common)
@@ -156,8 +167,10 @@ class Study:
             population=config["population"], sigma=config["sigma"], **common)
 
     def test(self, example: str, result: optimize.TuneResult, entry: dict) -> dict:
-        """Test statistics of the best values of a history ``entry``."""
+        """Test statistics of the best values of a history ``entry``, run with the test's
+        defuzzifier (``test_defuzz``; the tuning's unless set)."""
         tuned = dataclasses.replace(result, best_raw=entry["best_raw"]).scenario()
+        tuned = prepare_scenario(tuned, self.settings["test_defuzz"], dense_rules=False)
         results = optimize.held_out(tuned, default_uncertainty(self.bases[example]),
                                     self.test_key, self.settings["test_size"])
         return test_statistics(results)
@@ -199,25 +212,62 @@ def staged_history(stages: list[optimize.TuneResult]) -> list[tuple[int, dict]]:
 
 
 def configurations(method: str, settings: dict) -> list[dict]:
-    """The settings a method is run with: the gradient's (and the hybrid's gradient stage's)
-    learning rates x batch sizes x learning-rate schedules x truncations, a derivative-free
-    method's populations x initial step sizes (one each unless swept). A gradient
-    configuration names its schedule and truncation only where they are not the defaults
-    (constant; the whole horizon)."""
-    if method in ("gradient", "hybrid"):  # the hybrid's gradient stage
+    """The settings a method is run with: the gradient's learning rates x batch sizes x
+    learning-rate schedules x truncations x clipping norms, a derivative-free method's
+    populations x initial step sizes (one each unless swept), the hybrid's gradient settings
+    x searches x the searches' populations x step sizes x shares of the budget. A
+    configuration names a setting of the schedule, the truncation, the clipping or the
+    hybrid's search only where it is not the default (constant; the whole horizon; CLIP;
+    HYBRID and DF_SETTINGS)."""
+    if method == "hybrid":
         out = []
-        for lr, b, schedule, segment in itertools.product(
+        for config, search, p, sg, share in itertools.product(
+                configurations("gradient", settings), settings["hybrid_searches"],
+                settings["populations"], settings["sigmas"], settings["hybrid_shares"]):
+            given = {"search": search, "search_population": p, "search_sigma": sg,
+                     "share": share}
+            defaults = {"search": HYBRID["search"], "share": HYBRID["share"],
+                        "search_population": DF_SETTINGS["population"],
+                        "search_sigma": DF_SETTINGS["sigma"]}
+            out.append({**config, **{k: v for k, v in given.items() if v != defaults[k]}})
+        return out
+    if method == "gradient":
+        out = []
+        for lr, b, schedule, segment, clip in itertools.product(
                 settings["learning_rates"], settings["gradient_batches"] or (settings["batch"],),
-                settings["lr_schedules"], settings["segments"]):
+                settings["lr_schedules"], settings["segments"], settings["clips"]):
             config = {"learning_rate": lr, "batch": b}
             if schedule != "constant":
                 config["schedule"] = schedule
             if segment:
                 config["segment"] = segment
+            if clip != CLIP:
+                config["clip"] = clip
             out.append(config)
         return out
     return [{"population": p, "sigma": sg} for p in settings["populations"]
             for sg in settings["sigmas"]]
+
+
+def hybrid_search(config: dict) -> tuple[dict, float]:
+    """A hybrid configuration's search stage (``method``, ``population``, ``sigma``) and the
+    share of the budget it runs for."""
+    search = {"method": config.get("search", HYBRID["search"]),
+              "population": config.get("search_population", DF_SETTINGS["population"]),
+              "sigma": config.get("search_sigma", DF_SETTINGS["sigma"])}
+    return search, config.get("share", HYBRID["share"])
+
+
+def gradient_optimizer(config: dict) -> optax.GradientTransformation:
+    """A gradient configuration's optimizer: ``optimize.default_optimizer`` at its learning
+    rate, with the gradient's global norm clipped to ``clip`` instead of CLIP where it names
+    one (0: not clipped)."""
+    clip = config.get("clip", CLIP)
+    if clip == CLIP:
+        return optimize.default_optimizer(learning_rate(config))
+    adam = optax.adam(learning_rate(config))
+    inner = adam if clip == 0 else optax.chain(optax.clip_by_global_norm(clip), adam)
+    return optax.apply_if_finite(inner, max_consecutive_errors=5)
 
 
 def learning_rate(config: dict):
@@ -230,7 +280,8 @@ def learning_rate(config: dict):
 
 def config_label(config: dict | None) -> str:
     """A run's configuration in a table cell ('lr 0.05, B 8', 'lr 0.1, B 8, cosine, segment
-    400' or 'pop 8, σ 0.1')."""
+    400', 'pop 8, σ 0.1', or a hybrid's whose search is not the default, 'lr 0.1, B 8 after
+    snes (pop 8, σ 0.2) for 75 %')."""
     if not config:
         return "default"
     if "learning_rate" in config:
@@ -239,6 +290,12 @@ def config_label(config: dict | None) -> str:
             label += f", {config['schedule']}"
         if "segment" in config:
             label += f", segment {config['segment']}"
+        if "clip" in config:
+            label += ", not clipped" if config["clip"] == 0 else f", clipped to {config['clip']:g}"
+        if {"search", "search_population", "search_sigma", "share"} & config.keys():
+            search, share = hybrid_search(config)
+            label += (f" after {search['method']} (pop {search['population']}, "
+                      f"σ {search['sigma']:g}) for {share:.0%}")
         return label
     return f"pop {config['population']}, σ {config['sigma']:g}"
 
@@ -246,7 +303,9 @@ def config_label(config: dict | None) -> str:
 def run_record(example, target, method, seed, stages, wall_s, points, objective="mean",
                config=None) -> dict:
     """One run's record: its stages' steps, simulated runs, tuning clock and compile time
-    added up, and their histories as one (the stage of each entry beside it)."""
+    added up, the median global norm of the gradient stage's gradients (None without one),
+    and their histories as one (the stage of each entry beside it)."""
+    norms = [e["grad_norm"] for r in stages for e in r.log if e.get("grad_norm") is not None]
     return {
         "example": example, "targets": target, "method": method, "seed": seed,
         "objective": objective, "config": config,
@@ -255,6 +314,7 @@ def run_record(example, target, method, seed, stages, wall_s, points, objective=
         "tuning_s": staged_history(stages)[-1][1]["elapsed_s"], "wall_s": wall_s,
         "compile_s": sum(e.get("compile_s") or 0.0 for r in stages for e in r.log),
         "tuned_entries": optimize.targets.count(stages[-1].setup.mask),
+        "grad_norm": float(np.median(norms)) if norms else None,
         "history": [{"stage": i, **{k: v for k, v in e.items() if k != "best_raw"}}
                     for i, e in staged_history(stages)],
         "points": points,
@@ -491,13 +551,15 @@ def plan(settings: dict) -> list[tuple]:
 # The named lists' choices, in their order (the flags' allowed values).
 CHOICES = {"examples": tune_paper.EXAMPLES, "targets": tuple(tune_paper.TARGET_SETS),
            "methods": METHODS, "cvar_targets": tuple(tune_paper.TARGET_SETS),
-           "lr_schedules": SCHEDULES}
+           "lr_schedules": SCHEDULES, "hybrid_searches": optimize.METHODS}
 # What every run of one study shares: a study continued with --resume must keep them.
 SHARED = ("budget", "batch", "train_duration", "validation_size", "test_size",
-          "gradient_validate_every", "search_validate_every", "fractions")
+          "gradient_validate_every", "search_validate_every", "fractions", "defuzz",
+          "test_defuzz")
 # The lists a continued study's settings take the union of (its earlier runs' and the new).
 UNION = ("examples", "targets", "methods", "cvar_targets", "populations", "sigmas",
-         "learning_rates", "lr_schedules", "segments")
+         "learning_rates", "lr_schedules", "segments", "clips", "hybrid_searches",
+         "hybrid_shares")
 
 
 def _plain(value):
@@ -527,6 +589,10 @@ def continued(out: pathlib.Path, settings: dict, command: str) -> dict:
     if not path.exists():
         _refuse(f"--resume: {path} does not exist")
     record = json.loads(path.read_text())
+    for k in ("defuzz", "test_defuzz"):  # a study from before these settings: tune_paper's
+        record["settings"].setdefault(k, record.get("defuzz", tune_paper.DEFUZZ))
+    for k, v in UNSWEPT.items():  # and the defaults of sweeps it did not have
+        record["settings"].setdefault(k, v)
     for k in SHARED:
         old, new = record["settings"][k], settings[k]
         if _plain(old) != _plain(new):
@@ -552,7 +618,7 @@ def run_study(settings: dict, out: pathlib.Path, command: str, sizes: str | None
         "settings": settings, "df_settings": DF_SETTINGS, "hybrid": HYBRID,
         "cvar": CVAR, "tail": TAIL,
         "objective": dataclasses.asdict(tune_paper.OBJECTIVE),
-        "learning_rate": tune_paper.LEARNING_RATE, "defuzz": tune_paper.DEFUZZ,
+        "learning_rate": tune_paper.LEARNING_RATE, "defuzz": settings["defuzz"],
         "target_sets": tune_paper.TARGET_SETS, "test_seed": tune_paper.SEED,
         "cpu": cpu_name(), "command": command, "sizes": sizes, "runs": []}
     done = {run_key(r["example"], r["targets"], r["method"], r["seed"], r["objective"],
@@ -639,6 +705,21 @@ def main() -> None:
     parser.add_argument("--segments", metavar="LIST",
                         help="the gradient's truncations to sweep, in samples (0: the whole "
                              "horizon, the default)")
+    parser.add_argument("--clips", metavar="LIST",
+                        help=f"the global norms the gradient is clipped to, to sweep (0: not "
+                             f"clipped; default {CLIP:g}, the default optimizer's)")
+    parser.add_argument("--hybrid-searches", metavar="LIST",
+                        help=f"the hybrid's first stage, of {', '.join(optimize.METHODS)} "
+                             f"(default {HYBRID['search']}; its population and step size "
+                             f"from --populations and --sigmas)")
+    parser.add_argument("--hybrid-shares", metavar="LIST",
+                        help=f"the shares of the budget the hybrid's first stage runs for, "
+                             f"in (0, 1) (default {HYBRID['share']})")
+    parser.add_argument("--defuzz", metavar="NAME",
+                        help=f"the defuzzifier tuned with, of {', '.join(DEFUZZ_METHODS)} "
+                             f"(default {tune_paper.DEFUZZ})")
+    parser.add_argument("--test-defuzz", metavar="NAME",
+                        help="the defuzzifier the held-out test runs with (default --defuzz)")
     parser.add_argument("--fractions", metavar="LIST",
                         help="fractions of the budget at which the bests are tested (0 ... 1)")
     parser.add_argument("--resume", action="store_true",
@@ -657,11 +738,17 @@ def main() -> None:
                 _refuse(f"--{name.replace('_', '-')} is {value}; expected an integer >= {lo}")
             settings[name] = value
     for name, kind in (("populations", int), ("sigmas", float), ("learning_rates", float),
-                       ("gradient_batches", int), ("segments", int)):
+                       ("gradient_batches", int), ("segments", int), ("clips", float)):
         value = getattr(args, name)
         if value is not None:
             settings[name] = _numbers(value, kind, "--" + name.replace("_", "-"),
-                                      zero=name == "segments")
+                                      zero=name in ("segments", "clips"))
+    if args.hybrid_shares is not None:
+        shares = _numbers(args.hybrid_shares, float, "--hybrid-shares")
+        if not all(v < 1 for v in shares):
+            _refuse(f"--hybrid-shares is {args.hybrid_shares!r}; expected numbers in (0, 1), "
+                    "comma-separated")
+        settings["hybrid_shares"] = shares
     if args.fractions is not None:
         try:
             fractions = tuple(sorted(float(x) for x in args.fractions.split(",") if x))
@@ -671,6 +758,15 @@ def main() -> None:
             _refuse(f"--fractions is {args.fractions!r}; expected numbers in 0 ... 1, "
                     "comma-separated")
         settings["fractions"] = fractions
+    for name in ("defuzz", "test_defuzz"):
+        value = getattr(args, name)
+        if value is not None:
+            if value not in DEFUZZ_METHODS:
+                _refuse(f"--{name.replace('_', '-')} is {value!r}; expected one of "
+                        f"{', '.join(DEFUZZ_METHODS)}")
+            settings[name] = value
+    if args.defuzz is not None and args.test_defuzz is None:
+        settings["test_defuzz"] = args.defuzz
     if args.budget is not None:
         if not (math.isfinite(args.budget) and args.budget > 0):
             _refuse(f"--budget is {args.budget!r}; expected seconds > 0")
