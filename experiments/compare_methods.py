@@ -281,7 +281,7 @@ def learning_rate(config: dict):
 def config_label(config: dict | None) -> str:
     """A run's configuration in a table cell ('lr 0.05, B 8', 'lr 0.1, B 8, cosine, segment
     400', 'pop 8, σ 0.1', or a hybrid's whose search is not the default, 'lr 0.1, B 8 after
-    snes (pop 8, σ 0.2) for 75 %')."""
+    snes (pop 8, σ 0.2) for 75%')."""
     if not config:
         return "default"
     if "learning_rate" in config:
