@@ -70,6 +70,8 @@ METHODS = ("gradient", "hybrid", *optimize.METHODS)
 # these are its defaults, swept by --hybrid-searches, --hybrid-shares and, for the search,
 # --populations x --sigmas.
 HYBRID = {"search": "cmaes", "share": 0.5}
+# The keys a hybrid configuration names its search and share by, where not the defaults.
+HYBRID_KEYS = ("search", "search_population", "search_sigma", "share")
 DF_SETTINGS = {"population": 8, "sigma": 0.1}  # every derivative-free method's default
 CLIP = 1.0  # the global norm optimize.default_optimizer clips the gradient to
 # Each method's settings unless swept (gradient_batches None: the study's batch).
@@ -220,16 +222,14 @@ def configurations(method: str, settings: dict) -> list[dict]:
     hybrid's search only where it is not the default (constant; the whole horizon; CLIP;
     HYBRID and DF_SETTINGS)."""
     if method == "hybrid":
+        search, share = hybrid_search({})  # the defaults
+        defaults = (search["method"], search["population"], search["sigma"], share)
         out = []
-        for config, search, p, sg, share in itertools.product(
+        for config, *given in itertools.product(
                 configurations("gradient", settings), settings["hybrid_searches"],
                 settings["populations"], settings["sigmas"], settings["hybrid_shares"]):
-            given = {"search": search, "search_population": p, "search_sigma": sg,
-                     "share": share}
-            defaults = {"search": HYBRID["search"], "share": HYBRID["share"],
-                        "search_population": DF_SETTINGS["population"],
-                        "search_sigma": DF_SETTINGS["sigma"]}
-            out.append({**config, **{k: v for k, v in given.items() if v != defaults[k]}})
+            named = zip(HYBRID_KEYS, given, defaults, strict=True)
+            out.append({**config, **{k: v for k, v, d in named if v != d}})
         return out
     if method == "gradient":
         out = []
@@ -292,7 +292,7 @@ def config_label(config: dict | None) -> str:
             label += f", segment {config['segment']}"
         if "clip" in config:
             label += ", not clipped" if config["clip"] == 0 else f", clipped to {config['clip']:g}"
-        if {"search", "search_population", "search_sigma", "share"} & config.keys():
+        if set(HYBRID_KEYS) & config.keys():
             search, share = hybrid_search(config)
             label += (f" after {search['method']} (pop {search['population']}, "
                       f"σ {search['sigma']:g}) for {share:.0%}")
