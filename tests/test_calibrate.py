@@ -76,6 +76,7 @@ def problem(tmp_path):
     return cal.make_problem(load_calibration(_write(tmp_path, BASE)))
 
 
+@pytest.mark.slow
 def test_loss_gradient_matches_central_differences(problem):
     """kp0 and kd0 are tied across two scenarios (PID 1 and PID 2): the gradient of the total
     loss (fit, failure and CVaR terms, nominal and Monte Carlo members) with respect to the
@@ -109,6 +110,7 @@ def _strip(log):
     return [{k: v for k, v in row.items() if k != "elapsed_s"} for row in log]
 
 
+@pytest.mark.slow
 def test_resume_equals_uninterrupted_run(tmp_path):
     _scenarios(tmp_path)
     spec = load_calibration(_write(tmp_path, BASE))
@@ -173,6 +175,7 @@ def test_controller_without_the_leaf_refused(tmp_path):
         check_calibration(raw, tmp_path / "cal.toml")
 
 
+@pytest.mark.slow
 def test_calibrate_quick_end_to_end(tmp_path, capsys):
     _scenarios(tmp_path, (("tanh", "pid1"), ("tanh", "pid2"), ("tanh", "bs2")))
     text = BASE.replace('scenario = "tanh_pid2.toml"', 'scenario = "tanh_bs2.toml"')
@@ -196,6 +199,7 @@ def test_calibrate_quick_end_to_end(tmp_path, capsys):
     assert "--resume" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_fuzzy_leaves_guidance_and_period_choices(tmp_path):
     """Membership gap ratios keep the centres ascending with their end points, scales and
     guidance gains reach the run, each listed control period builds its own horizon, and the

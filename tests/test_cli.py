@@ -100,6 +100,7 @@ def direct():
     return scenario, jaxauv.simulate(scenario)
 
 
+@pytest.mark.slow
 def test_simulate_writes_every_output(simulated):
     code, stdout, out = simulated
     assert code == 0

@@ -75,6 +75,7 @@ def _eight_scenarios():
     return out
 
 
+@pytest.mark.slow
 def test_vmap_equals_separate_runs():
     scenarios = _eight_scenarios()
     batch = jaxauv.simulate_batch(stack(scenarios))
@@ -88,6 +89,7 @@ def test_vmap_equals_separate_runs():
             assert np.abs(ours - ref).max() <= 1e-12 * np.abs(ref).max(), name
 
 
+@pytest.mark.slow
 def test_a_batch_past_16384_lanes_equals_the_same_realisations_in_a_small_batch():
     """XLA:CPU in JAX 0.10.2 miscompiles some reductions once an array passes 16,384 rows
     (jax-ml/jax#39103: a vmapped matrix-vector product followed by a sum returns wrong values
@@ -117,6 +119,7 @@ def test_a_batch_past_16384_lanes_equals_the_same_realisations_in_a_small_batch(
                 rtol=1e-12, atol=0, err_msg=f"{name} of realisations {start}..{start + 3}")
 
 
+@pytest.mark.slow
 def test_shared_and_batched_leaves_give_the_same_batch():
     """simulate_batch keeps leaves equal across the batch once (checked on the host); inside
     jit every leaf counts as batched. Both give the same numbers, and a batch whose every
@@ -136,6 +139,7 @@ def test_shared_and_batched_leaves_give_the_same_batch():
     np.testing.assert_allclose(summary.mse, np.full(3, alone.mse), rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_jit_equals_eager():
     scenario = paper_scenario("tanh", "fuzzy", duration=1.0)
     compiled = jaxauv.simulate(scenario)

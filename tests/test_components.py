@@ -85,6 +85,7 @@ def _perturbed(component, member: int):
     return jax.tree_util.tree_map(move, component)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_batch_equals_single_runs(case):
     field, make = CASES[case]

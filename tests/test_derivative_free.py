@@ -64,6 +64,7 @@ def _search(base, method, out=None, generations=5, stop_at=None, resume=False, *
     return optimize.tune_derivative_free(base, "gains", key=7, **kwargs)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", optimize.METHODS)
 def test_every_method_spends_its_budget_on_the_tuners_realisations(base, gradient_start,
                                                                    method):
@@ -177,6 +178,7 @@ def _args(scenario_file, out, method, *extra):
             "--out", str(out), *extra]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", optimize.METHODS)
 def test_cli_tune_method_writes_the_tuners_outputs(scenario_file, tmp_path, capsys, method):
     _needs(method)

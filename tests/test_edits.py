@@ -108,6 +108,7 @@ def test_with_settings_broadcasts_over_a_batch():
     np.testing.assert_array_equal(got.initial_state[:, 3:], batch.initial_state[:, 3:])
 
 
+@pytest.mark.slow
 def test_gradient_through_with_settings_matches_finite_differences():
     """d MSE / d kp0 through ``with_settings`` (traced gains, shape-checked only) against a
     central difference: on a 2 s PID run the MSE is smooth in kp0, so a step of 1e-5 leaves a

@@ -198,6 +198,7 @@ def test_batch_equals_single_runs():
             assert np.abs(ours - ref).max() <= 1e-12 * np.abs(ref).max(), name
 
 
+@pytest.mark.slow
 def test_jit_equals_eager():
     scenario = own_scenario(n_samples=5)
     compiled = jaxauv.simulate(scenario)
@@ -220,6 +221,7 @@ def _with_parameters(scenario, x):
     )
 
 
+@pytest.mark.slow
 def test_gradient_matches_central_differences():
     """d MSE / d (controller yaw gain k_ψ, waypoint y_2, wave frequency ω), one grad."""
     base = own_scenario(n_samples=200)
@@ -239,6 +241,7 @@ def test_gradient_matches_central_differences():
         np.testing.assert_allclose(g[j], fd, rtol=1e-6, err_msg=f"parameter {j}")
 
 
+@pytest.mark.slow
 def test_through_montecarlo():
     base = own_scenario(n_samples=200)
     spec = jaxauv.UncertaintySpec(
@@ -264,6 +267,7 @@ def test_through_montecarlo():
     assert len(set(np.round(result.mse, 12))) == 4  # the realisations differ
 
 
+@pytest.mark.slow
 def test_own_driver_of_the_public_step_equals_rollout():
     """A researcher's own loop: ``jaxauv.step`` scanned from ``jaxauv.init`` over
     ``jaxauv.sample_inputs`` is the library's loop, and ``truncate`` leaves the forward run

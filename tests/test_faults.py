@@ -231,6 +231,7 @@ def test_an_explicit_chunk_is_capped_at_n():
     assert _checked_chunk(10**12, 5, 2, per_realisation, 1 << 30) == 6
 
 
+@pytest.mark.slow
 def test_an_overflowing_run_is_reported_as_diverged(tmp_path, capsys):
     """A start at 1e300 m keeps the state finite but overflows the error: diverged, no MSE."""
     path = tmp_path / "far.toml"
@@ -735,6 +736,7 @@ def _calibration(tmp_path, text: str = CALIBRATION) -> pathlib.Path:
     return path
 
 
+@pytest.mark.slow
 def test_calibrate_writes_one_set_and_resume_refuses_an_edited_scenario(tmp_path, capsys):
     """calibrated.json, scenarios/a.toml, the checkpoint and the log are named in one manifest;
     a resume after the run's scenario file changed is refused naming that file's run."""

@@ -265,6 +265,7 @@ GRAD_CASES = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("family", "tnorm", "defuzz"), GRAD_CASES)
 def test_gradients_are_finite(family, tnorm, defuzz):
     system = paper_system(family=family, tnorm=tnorm, defuzz=defuzz)
@@ -283,6 +284,7 @@ def test_gradients_are_finite(family, tnorm, defuzz):
     assert np.any(np.asarray(grads.rules) != 0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("family", "tnorm", "defuzz"),
     [("triangular", "min", "exact"), ("triangular", "product", "centroid"),
@@ -483,6 +485,7 @@ def test_fixed_system_input_derivatives_equal_the_general_rules(family, tnorm, d
                                    err_msg=name)
 
 
+@pytest.mark.slow
 def test_fixed_system_input_derivatives_match_finite_differences():
     """The written-out partials against central differences in e and ec, at generic points."""
     system = paper_system(defuzz="exact")
@@ -497,6 +500,7 @@ def test_fixed_system_input_derivatives_match_finite_differences():
         np.testing.assert_allclose(np.asarray(tangent), np.asarray(fd), rtol=1e-5, atol=1e-7)
 
 
+@pytest.mark.slow
 def test_zero_membership_returns_midpoint_with_finite_gradient():
     base = paper_system(family="gaussian", tnorm="product", defuzz="centroid")
     # Sigmas so narrow that a point between centres has exp(-huge) = 0 in every set.
@@ -517,6 +521,7 @@ def test_zero_membership_returns_midpoint_with_finite_gradient():
 # 5. Transformations
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("family", "defuzz"),
     [
@@ -536,6 +541,7 @@ def test_vmap_and_broadcasting_agree_with_scalar_calls(family, defuzz):
     assert tree_allclose(jit_infer(system, e, ec), looped, rtol=1e-12, atol=1e-15)
 
 
+@pytest.mark.slow
 def test_jit_and_scan_equal_eager():
     # One mode only: an eager run compiles every primitive separately, which is slow; the
     # exact centroid has the most intricate code path.
@@ -578,6 +584,7 @@ def test_broadcasting_inputs():
 # 6. Variants, 7. validation
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("defuzz", ["centroid", "exact", "centre_of_sets"])
 @pytest.mark.parametrize(
     "variant", [dict(family="gaussian"), dict(n_sets=5), dict(family="gaussian", tnorm="product")]

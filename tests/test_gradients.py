@@ -100,6 +100,7 @@ def test_grad_matches_central_differences(smooth, name, indices):
         assert abs(g[i] - fd) <= 1e-5 * scale, (name, i, g[i], fd)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("defuzz", ["centroid", "exact"])
 def test_grad_through_exact_mamdani_is_finite_and_nonzero(defuzz):
     scenario = _base(defuzz, "triangular", "min")

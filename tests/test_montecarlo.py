@@ -83,6 +83,7 @@ def _assert_same(a: mc.MonteCarloResult, b: mc.MonteCarloResult, rtol: float = 1
         np.testing.assert_array_equal(a.draws[k], b.draws[k], err_msg=k)
 
 
+@pytest.mark.slow
 def test_chunk_size_does_not_change_results(by_chunk):
     """Realisation i depends on (key, i) only and padding is dropped: chunk 7, 64 and all at
     once agree (1e-12 relative allows for a batch-size dependent vectorisation; in practice
@@ -309,6 +310,7 @@ SHARDING_SCRIPT = textwrap.dedent(
 )
 
 
+@pytest.mark.slow
 def test_sharded_over_two_devices_equals_unsharded():
     """In a subprocess (XLA_FLAGS must be set before JAX is imported): two host devices, the
     chunk rounded up to a multiple of 2 and split in halves, results equal to one device."""
@@ -400,6 +402,7 @@ def test_robustness_studies_are_the_paper_runs_under_the_default_study(example):
         assert tree_allclose(spec, unc.default_uncertainty(paper), rtol=0.0), label
 
 
+@pytest.mark.slow
 def test_cli_over_two_processes_equals_one(tmp_path):
     """Two processes joined by ``jax.distributed`` on this machine, one CPU device each, as two
     hosts would be: each chunk is split across them (chunk 3 rounded up to 4, 7 realisations in
@@ -469,6 +472,7 @@ def test_chunk_size_from_memory_budget(base):
     assert mc.bytes_per_realisation(longer) == mc.bytes_per_realisation(base)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "controller, current, trajectories",
     [("fuzzy", False, False), ("pid1", True, False), ("pid1", False, "state")],

@@ -17,6 +17,7 @@ NOTEBOOK = Path(__file__).resolve().parents[1] / "experiments" / "notebooks" / "
 SHORT_DURATION = "10"  # s
 
 
+@pytest.mark.slow
 def test_montecarlo_notebook_runs(monkeypatch):
     monkeypatch.setenv("JAXAUV_NB_DURATION", SHORT_DURATION)  # the kernel inherits it
     nb = nbformat.read(NOTEBOOK, as_version=4)

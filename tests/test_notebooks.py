@@ -3,8 +3,8 @@
 Each notebook reads its settings from environment variables (``JAXAUV_NB_*``), which the
 kernel inherits; here horizons are 2 s, batches 4, tuning and calibration 2 steps, and the
 gradient and tuning notebooks run a PID scenario, whose gradient compiles faster than the
-fuzzy PID's (the calibration notebook's runs are PID ones). The three that compile a gradient
-are marked ``slow``: the oldest-versions pass of the CI can leave them out
+fuzzy PID's (the calibration notebook's runs are PID ones). Each takes ten seconds or more, so
+all are marked ``slow``: the oldest-versions pass of the CI leaves them out
 (``-m "not slow"``). ``test_notebook.py`` runs the Monte Carlo notebook.
 """
 
@@ -42,6 +42,7 @@ def _run(name: str, monkeypatch) -> tuple[str, int]:
     return text, images
 
 
+@pytest.mark.slow
 def test_quickstart(monkeypatch):
     text, images = _run("quickstart.ipynb", monkeypatch)
     assert "ellipse_fuzzy: 40 samples of 0.05 s" in text
@@ -49,6 +50,7 @@ def test_quickstart(monkeypatch):
     assert images == 3  # path, errors, errors of the two gain settings
 
 
+@pytest.mark.slow
 def test_custom_path(monkeypatch):
     text, images = _run("custom_path.ipynb", monkeypatch)
     assert "figure eight: MSE" in text and "m11 x 1.50: MSE" in text

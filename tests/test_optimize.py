@@ -167,6 +167,7 @@ def _generic_point(setup):
     return raw
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["gains", "scales", "membership", "rules", "guidance"])
 def test_objective_gradient_matches_central_differences(setup, batch, kind):
     space = setup.space
@@ -316,6 +317,7 @@ def _resume(base, out, **changes):
     ],
     ids=["lr", "batch", "validate-every", "seed", "horizon"],
 )
+@pytest.mark.slow
 def test_resume_refuses_a_changed_setting(base, finished, changes, expected):
     with pytest.raises(optimize.checkpoint.CheckpointError) as info:
         _resume(base, finished, **changes)
@@ -336,6 +338,7 @@ def test_resume_refuses_fewer_steps_than_done(base, finished):
         _resume(base, finished, steps=3)
 
 
+@pytest.mark.slow
 def test_resume_refuses_a_non_finite_leaf_and_cleans_temporaries(base, finished):
     path = finished / "checkpoint.npz"
     stale = finished / ".checkpoint.npz.k1ll3d00.tmp"
@@ -386,6 +389,7 @@ def test_resume_refuses_a_mistyped_state_entry(base, finished):
         _resume(base, finished)
 
 
+@pytest.mark.slow
 def test_resume_gives_the_losses_of_an_uninterrupted_run(base, uninterrupted, tmp_path):
     with pytest.raises(Interrupted):
         _tune(base, tmp_path, steps=5, stop_at=3)
@@ -434,6 +438,7 @@ def test_a_nan_producing_member_does_not_poison_the_update(setup, batch):
     assert np.isfinite(float(value)) and float(info["loss"][1]) == 100.0
 
 
+@pytest.mark.slow
 def test_the_pitch_barrier_gives_a_diverged_member_a_gradient(setup, batch):
     """A run that passes the pitch limit is frozen just inside it: its penalty is a constant,
     but its pitch excursion is differentiable, and pushes the tuning away from divergence."""
@@ -489,6 +494,7 @@ def test_evolution_strategy_spends_its_budget_and_validates(base):
     ).log[0]["val_loss"]
 
 
+@pytest.mark.slow
 def test_cli_tune_writes_a_loadable_tuned_toml_and_resumes(tmp_path, capsys):
     scenario_file = tmp_path / "scenario.toml"
     scenario_file.write_text(dump_config(_config()))

@@ -149,6 +149,7 @@ def _plant_point(lanes=5, seed=0):
     return primals, tangents
 
 
+@pytest.mark.slow
 def test_dynamics_derivatives_equal_autodiff_of_the_equations():
     """The plant's written-out JVP rule against JAX's autodiff of eqs. (2)–(3) written
     independently: forward mode in every input at once (parameters included), reverse mode

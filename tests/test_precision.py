@@ -13,6 +13,7 @@ import textwrap
 import warnings
 from pathlib import Path
 
+import pytest
 from _private import rearm_float32_warning
 
 import jaxauv
@@ -45,6 +46,7 @@ SCRIPT = textwrap.dedent(
 )
 
 
+@pytest.mark.slow
 def test_float32_warns_once_unless_asked_for():
     env = {k: v for k, v in os.environ.items() if k != "JAX_ENABLE_X64"}
     result = subprocess.run(

@@ -403,6 +403,7 @@ reproduction.cli.reproduce(sys.argv[1], quick=True)
 """
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("stage", ["figure", "report"])
 def test_kill_9_during_a_reproduce_write_keeps_the_previous_set(tmp_path, stage):
     """A real SIGKILL while a figure is staged, or while the report is rendered from the studies
