@@ -19,8 +19,9 @@ gradient costs read the first line, the wall time of the forward pass and of rev
 two parts (``jax.vjp``'s primal-and-residuals pass and the pullback), interleaved.
 Source files are named by their path in the repository. The fuzzy scheduler's kernels are
 attributed to ``jaxauv/fuzzy/_scheduler.py`` as a whole (its JVP rule's frames end at the
-``custom_jvp`` call there); the backward loop's kernels of the plant's JVP rule are counted
-under ``jaxauv/closed_loop.py``, whose RK4 stages call ``jaxauv.plant.dynamics``.
+``custom_jvp`` call there); the backward loop's kernels of the plant's and the guidance's JVP
+rules are counted under ``jaxauv/closed_loop.py``, whose sample step and RK4 stages call
+``jaxauv.plant.dynamics`` and ``jaxauv.guidance.guidance``.
 """
 
 from __future__ import annotations

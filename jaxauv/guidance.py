@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+from jax.custom_derivatives import SymbolicZero
 
+from jaxauv._lanes import rows
 from jaxauv._pytree import pytree_dataclass
 from jaxauv.paths import point_and_tangent
 
@@ -69,6 +72,7 @@ def los_angles(error: jax.Array, params: GuidanceParams) -> tuple[jax.Array, jax
     return -params.ky * error[1] / params.delta_y, params.kz * error[2] / params.delta_z
 
 
+@jax.custom_jvp
 def guidance(path, params: GuidanceParams, position: jax.Array, s: jax.Array) -> GuidanceOutput:
     """LOS guidance for a vehicle at ``position`` (3,) with virtual point parameter ``s``.
 
@@ -77,7 +81,16 @@ def guidance(path, params: GuidanceParams, position: jax.Array, s: jax.Array) ->
     and reconstructed here; see docs/model.md, 'Line-of-sight guidance and the virtual point');
     ṡ = (Ud cosψr cosθr + kx xe)/‖p'‖ (eq. 13). cos(atan x) = 1/√(1+x²) and
     sin(atan x) = x/√(1+x²), so no trigonometry.
+
+    Differentiated by a written-out rule (``_guidance_jvp``): each output's partials in the
+    position and in ``s`` are formed with the primal, so that the tangent, and the step a
+    gradient's reverse pass runs, are a few products per output.
     """
+    return _guide(path, params, position, s)
+
+
+def _guide(path, params: GuidanceParams, position: jax.Array, s: jax.Array) -> GuidanceOutput:
+    """``guidance`` without its derivative rule."""
     reference, tangent = point_and_tangent(path, s)
     frame = path_frame(tangent)
     error = path_frame_errors(position, reference, frame)
@@ -97,6 +110,131 @@ def guidance(path, params: GuidanceParams, position: jax.Array, s: jax.Array) ->
     upsilon_d = jnp.arcsin(jnp.clip(-dz, -1.0, 1.0))
     s_dot = (params.speed * cos_psi_r * cos_theta_r + params.kx * error[0]) / frame.tangent_norm
     return GuidanceOutput(error, chi_d, upsilon_d, s_dot)
+
+
+def _mul(a, b):
+    """a * b, where None stands for zero."""
+    return None if a is None or b is None else a * b
+
+
+def _add(*terms):
+    """The sum of the terms that are not None (None if none is)."""
+    present = [t for t in terms if t is not None]
+    return functools.reduce(jnp.add, present) if present else None
+
+
+@functools.partial(guidance.defjvp, symbolic_zeros=True)
+def _guidance_jvp(primals, tangents):
+    """The tangent of ``guidance`` in the position and in s as partials: each output's
+    derivative in x, y, z and s, written out through the path frame, the path-frame error,
+    the LOS angles and the desired direction, and computed with the primal (the path's second
+    derivative, the frame's rate in s, by ``jax.jvp`` of ``point_and_tangent``). The tangent
+    is then a sum of products, so that a gradient keeps a few partials per output and its
+    backward step is products too. The commanded angles' last step (atan2, asin of the
+    clipped component) is differentiated as ``jax.jvp`` does. Where the path or the guidance
+    parameters move, their part is ``jax.jvp`` of the primal in them."""
+    path, params, position, s = primals
+    d_path, d_params, d_position, d_s = tangents
+    is_zero = lambda t: type(t) is SymbolicZero  # noqa: E731
+    s = jnp.asarray(s, dtype=jnp.result_type(float))
+    out = _guide(path, params, position, s)
+    moves_s = not is_zero(d_s)
+    if moves_s:
+        (reference, tangent), (_, curvature) = jax.jvp(
+            lambda a: point_and_tangent(path, a), (s,), (jnp.ones_like(s),)
+        )
+    else:
+        reference, tangent = point_and_tangent(path, s)
+    xp, yp, zp = tangent
+    h = jnp.hypot(xp, yp)
+    norm = jnp.sqrt(h * h + zp * zp)
+    inv_h, inv_norm = 1.0 / h, 1.0 / norm
+    cps, sps, cth, sth = xp * inv_h, yp * inv_h, h * inv_norm, -zp * inv_norm
+    dx, dy, dz = position - reference
+    along = cps * dx + sps * dy
+    ey, ez = -sps * dx + cps * dy, sth * along + cth * dz
+    a = -(params.ky / params.delta_y) * ey
+    b = (params.kz / params.delta_z) * ez
+    inv_psi = 1.0 / jnp.sqrt(1.0 + a * a)
+    inv_theta = 1.0 / jnp.sqrt(1.0 + b * b)
+    cos_psi_r, sin_psi_r = inv_psi, a * inv_psi
+    cos_theta_r, sin_theta_r = inv_theta, b * inv_theta
+    fx, fy, fz = cos_theta_r * cos_psi_r, cos_theta_r * sin_psi_r, -sin_theta_r
+    rx = cth * fx + sth * fz
+    Dx, Dy, Dz = cps * rx - sps * fy, sps * rx + cps * fy, -sth * fx + cth * fz
+    # atan2's and asin(clip(−·))'s derivatives, as jax.jvp gives them.
+    ones = jnp.ones_like(Dz)
+    on_dy = jax.jvp(lambda y: jnp.arctan2(y, Dx), (Dy,), (ones,))[1]
+    on_dx = jax.jvp(lambda x: jnp.arctan2(Dy, x), (Dx,), (ones,))[1]
+    on_dz = jax.jvp(lambda z: jnp.arcsin(jnp.clip(-z, -1.0, 1.0)), (Dz,), (ones,))[1]
+    # sin ψr = a/√(1+a²) with a = −ky ye/Δy: d sin ψr / d ye = −(ky/Δy)(1/√(1+a²))³, and
+    # d cos ψr = −a d sin ψr; likewise θr in ze.
+    sin_psi_rate = -(params.ky / params.delta_y) * inv_psi * inv_psi * inv_psi
+    sin_theta_rate = (params.kz / params.delta_z) * inv_theta * inv_theta * inv_theta
+    speed_norm = params.speed * inv_norm
+
+    def through(dex, dey, dez, frame=None):
+        """(chi_d, upsilon_d, s_dot) partials from the error's (None: zero) and, for s, the
+        frame's rates (dcps, dsps, dcth, dsth, dn)."""
+        d_cos_psi, d_sin_psi = _mul(-a * sin_psi_rate, dey), _mul(sin_psi_rate, dey)
+        d_cos_theta, d_sin_theta = _mul(-b * sin_theta_rate, dez), _mul(sin_theta_rate, dez)
+        dfx = _add(_mul(cos_psi_r, d_cos_theta), _mul(cos_theta_r, d_cos_psi))
+        dfy = _add(_mul(sin_psi_r, d_cos_theta), _mul(cos_theta_r, d_sin_psi))
+        dfz = None if d_sin_theta is None else -d_sin_theta
+        d_rx = _add(_mul(cth, dfx), _mul(sth, dfz))
+        d_rz = _add(_mul(-sth, dfx), _mul(cth, dfz))
+        d_num = _add(_mul(cos_theta_r, d_cos_psi), _mul(cos_psi_r, d_cos_theta))
+        d_s_dot = _add(_mul(speed_norm, d_num), _mul(params.kx * inv_norm, dex))
+        if frame is not None:
+            dcps, dsps, dcth, dsth, dn = frame
+            d_rx = _add(d_rx, dcth * fx, dsth * fz)
+            d_rz = _add(d_rz, -dsth * fx, dcth * fz)
+            d_s_dot = _add(d_s_dot, -out.s_dot * inv_norm * dn)
+        dDx = _add(_mul(cps, d_rx), _mul(-sps, dfy))
+        dDy = _add(_mul(sps, d_rx), _mul(cps, dfy))
+        if frame is not None:
+            dDx = _add(dDx, dcps * rx, -dsps * fy)
+            dDy = _add(dDy, dsps * rx, dcps * fy)
+        d_chi = _add(_mul(on_dy, dDy), _mul(on_dx, dDx))
+        return d_chi, _mul(on_dz, d_rz), d_s_dot
+
+    # Each input's partials of (xe, ye, ze, chi_d, upsilon_d, s_dot).
+    partials = []
+    if not is_zero(d_position):
+        rows_of = [(cth * cps, -sps, sth * cps), (cth * sps, cps, sth * sps), (-sth, None, cth)]
+        for err, d in zip(rows_of, rows(jnp.broadcast_to(d_position, jnp.shape(position))),
+                          strict=True):
+            partials.append((err + through(*err), d))
+    if moves_s:
+        dxp, dyp, dzp = curvature
+        dh = (xp * dxp + yp * dyp) * inv_h
+        dn = (h * dh + zp * dzp) * inv_norm
+        dcps, dsps = (dxp - cps * dh) * inv_h, (dyp - sps * dh) * inv_h
+        dcth, dsth = (dh - cth * dn) * inv_norm, (-dzp - sth * dn) * inv_norm
+        # d/ds of R_Fᵀ (p − r): the frame's rate, and −R_Fᵀ p' = (−‖p'‖, 0, 0).
+        err = (dcth * along + cth * (dcps * dx + dsps * dy) - dsth * dz - norm,
+               -dsps * dx + dcps * dy,
+               dsth * along + sth * (dcps * dx + dsps * dy) + dcth * dz)
+        partials.append((err + through(*err, frame=(dcps, dsps, dcth, dsth, dn)), d_s))
+    terms = [[_mul(p[i], d) for p, d in partials] for i in range(6)]
+    d_out = [_add(*t) for t in terms]
+    d_out = [jnp.zeros_like(o) if t is None else jnp.broadcast_to(t, jnp.shape(o))
+             for t, o in zip(d_out[3:], out[1:], strict=True)]
+    error_rows = [_add(*t) for t in terms[:3]]
+    zero = jnp.zeros_like(out.s_dot)
+    d_error = jnp.stack(jnp.broadcast_arrays(*[zero if t is None else t for t in error_rows]))
+    d_out = GuidanceOutput(jnp.broadcast_to(d_error, jnp.shape(out.error)), *d_out)
+    leaves = jax.tree_util.tree_leaves((d_path, d_params), is_leaf=is_zero)
+    if not all(is_zero(t) for t in leaves):
+        fill = lambda x, t: jnp.zeros_like(x) if is_zero(t) else t  # noqa: E731
+        d_path, d_params = (
+            jax.tree_util.tree_map(fill, x, t, is_leaf=is_zero)
+            for x, t in ((path, d_path), (params, d_params))
+        )
+        extra = jax.jvp(lambda q, g: _guide(q, g, position, s), (path, params),
+                        (d_path, d_params))[1]
+        d_out = jax.tree_util.tree_map(jnp.add, d_out, extra)
+    return out, d_out
 
 
 def desired_surge(speed: jax.Array, X: jax.Array) -> jax.Array:

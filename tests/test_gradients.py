@@ -138,8 +138,9 @@ def test_profile_loops_attributes_the_gradients_two_loops(controller):
     assert lines[0].startswith("wall: forward "), result.stdout
     loops = {line.split(":")[0]: line for line in lines if line.startswith("loop ")}
     assert set(loops) == {"loop 0", "loop 1"}, result.stdout
-    # The plant's JVP rule leaves the backward loop no kernel whose instructions come mostly
-    # from plant.py: its transpose is counted under closed_loop.py, whose RK4 stages call it.
-    assert "plant.py" in loops["loop 0"] and "closed_loop.py" in loops["loop 1"], result.stdout
-    assert "guidance.py" in loops["loop 1"], result.stdout
+    # The plant's and the guidance's JVP rules leave the backward loop no kernel whose
+    # instructions come mostly from plant.py or guidance.py: their transposes are counted
+    # under closed_loop.py, whose sample step and RK4 stages call them.
+    assert "plant.py" in loops["loop 0"] and "guidance.py" in loops["loop 0"], result.stdout
+    assert "closed_loop.py" in loops["loop 1"], result.stdout
     assert ("jaxauv/fuzzy/" in loops["loop 0"]) == (controller == "fuzzy"), result.stdout
