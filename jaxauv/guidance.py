@@ -125,20 +125,49 @@ def _add(*terms):
 
 @functools.partial(guidance.defjvp, symbolic_zeros=True)
 def _guidance_jvp(primals, tangents):
-    """The tangent of ``guidance`` in the position and in s as partials: each output's
-    derivative in x, y, z and s, written out through the path frame, the path-frame error,
-    the LOS angles and the desired direction, and computed with the primal (the path's second
-    derivative, the frame's rate in s, by ``jax.jvp`` of ``point_and_tangent``). The tangent
-    is then a sum of products, so that a gradient keeps a few partials per output and its
-    backward step is products too. The commanded angles' last step (atan2, asin of the
-    clipped component) is differentiated as ``jax.jvp`` does. Where the path or the guidance
-    parameters move, their part is ``jax.jvp`` of the primal in them."""
+    """The tangent of ``guidance`` in the position and in s as a sum of products of each
+    output's partials (``_guidance_partials``) with the inputs' tangents, so that a gradient
+    keeps a few partials per output and its backward step is products too. Where the path or
+    the guidance parameters move, their part is ``jax.jvp`` of the primal in them."""
     path, params, position, s = primals
     d_path, d_params, d_position, d_s = tangents
     is_zero = lambda t: type(t) is SymbolicZero  # noqa: E731
     s = jnp.asarray(s, dtype=jnp.result_type(float))
     out = _guide(path, params, position, s)
-    moves_s = not is_zero(d_s)
+    moves_position, moves_s = not is_zero(d_position), not is_zero(d_s)
+    inputs = []
+    if moves_position:
+        inputs += rows(jnp.broadcast_to(d_position, jnp.shape(position)))
+    if moves_s:
+        inputs.append(d_s)
+    partials = _guidance_partials(path, params, position, s, out, moves_position, moves_s)
+    terms = [[_mul(p[i], d) for p, d in zip(partials, inputs, strict=True)] for i in range(6)]
+    summed = [_add(*t) for t in terms]
+    angles = [jnp.zeros_like(o) if t is None else jnp.broadcast_to(t, jnp.shape(o))
+              for t, o in zip(summed[3:], out[1:], strict=True)]
+    zero = jnp.zeros_like(out.s_dot)
+    d_error = jnp.stack(jnp.broadcast_arrays(*[zero if t is None else t for t in summed[:3]]))
+    d_out = GuidanceOutput(jnp.broadcast_to(d_error, jnp.shape(out.error)), *angles)
+    leaves = jax.tree_util.tree_leaves((d_path, d_params), is_leaf=is_zero)
+    if not all(is_zero(t) for t in leaves):
+        fill = lambda x, t: jnp.zeros_like(x) if is_zero(t) else t  # noqa: E731
+        d_path, d_params = (
+            jax.tree_util.tree_map(fill, x, t, is_leaf=is_zero)
+            for x, t in ((path, d_path), (params, d_params))
+        )
+        extra = jax.jvp(lambda q, g: _guide(q, g, position, s), (path, params),
+                        (d_path, d_params))[1]
+        d_out = jax.tree_util.tree_map(jnp.add, d_out, extra)
+    return out, d_out
+
+
+def _guidance_partials(path, params, position, s, out, moves_position: bool, moves_s: bool):
+    """The partials of (xe, ye, ze, chi_d, upsilon_d, s_dot) in x, y and z (``moves_position``)
+    and in s (``moves_s``), in that order, None where one is zero: written out through the path
+    frame, the path-frame error, the LOS angles and the desired direction, the frame's rate in
+    s from the path's second derivative (``jax.jvp`` of ``point_and_tangent``); the commanded
+    angles' last step (atan2, asin of the clipped component) differentiated as ``jax.jvp``
+    does. ``out`` is the primal."""
     if moves_s:
         (reference, tangent), (_, curvature) = jax.jvp(
             lambda a: point_and_tangent(path, a), (s,), (jnp.ones_like(s),)
@@ -198,13 +227,10 @@ def _guidance_jvp(primals, tangents):
         d_chi = _add(_mul(on_dy, dDy), _mul(on_dx, dDx))
         return d_chi, _mul(on_dz, d_rz), d_s_dot
 
-    # Each input's partials of (xe, ye, ze, chi_d, upsilon_d, s_dot).
     partials = []
-    if not is_zero(d_position):
+    if moves_position:
         rows_of = [(cth * cps, -sps, sth * cps), (cth * sps, cps, sth * sps), (-sth, None, cth)]
-        for err, d in zip(rows_of, rows(jnp.broadcast_to(d_position, jnp.shape(position))),
-                          strict=True):
-            partials.append((err + through(*err), d))
+        partials += [err + through(*err) for err in rows_of]
     if moves_s:
         dxp, dyp, dzp = curvature
         dh = (xp * dxp + yp * dyp) * inv_h
@@ -215,27 +241,8 @@ def _guidance_jvp(primals, tangents):
         err = (dcth * along + cth * (dcps * dx + dsps * dy) - dsth * dz - norm,
                -dsps * dx + dcps * dy,
                dsth * along + sth * (dcps * dx + dsps * dy) + dcth * dz)
-        partials.append((err + through(*err, frame=(dcps, dsps, dcth, dsth, dn)), d_s))
-    terms = [[_mul(p[i], d) for p, d in partials] for i in range(6)]
-    d_out = [_add(*t) for t in terms]
-    d_out = [jnp.zeros_like(o) if t is None else jnp.broadcast_to(t, jnp.shape(o))
-             for t, o in zip(d_out[3:], out[1:], strict=True)]
-    error_rows = [_add(*t) for t in terms[:3]]
-    zero = jnp.zeros_like(out.s_dot)
-    d_error = jnp.stack(jnp.broadcast_arrays(*[zero if t is None else t for t in error_rows]))
-    d_out = GuidanceOutput(jnp.broadcast_to(d_error, jnp.shape(out.error)), *d_out)
-    leaves = jax.tree_util.tree_leaves((d_path, d_params), is_leaf=is_zero)
-    if not all(is_zero(t) for t in leaves):
-        fill = lambda x, t: jnp.zeros_like(x) if is_zero(t) else t  # noqa: E731
-        d_path, d_params = (
-            jax.tree_util.tree_map(fill, x, t, is_leaf=is_zero)
-            for x, t in ((path, d_path), (params, d_params))
-        )
-        extra = jax.jvp(lambda q, g: _guide(q, g, position, s), (path, params),
-                        (d_path, d_params))[1]
-        d_out = jax.tree_util.tree_map(jnp.add, d_out, extra)
-    return out, d_out
-
+        partials.append(err + through(*err, frame=(dcps, dsps, dcth, dsth, dn)))
+    return partials
 
 def desired_surge(speed: jax.Array, X: jax.Array) -> jax.Array:
     """u_d = Ud·u/U, eq. (15)."""
